@@ -1,0 +1,154 @@
+"""Smoothing the bunny (bun_zipper, 35,947 vertices): scanmesh against trimesh and Open3D.
+
+Run: ``./dev python -m benchmarks.bench_smooth [--repeats 5] [--iterations 100]``.
+
+Taubin: scanmesh ``smooth(method="taubin")`` (one iteration = a lam step and a mu step),
+Open3D ``filter_smooth_taubin`` (the same counting; inverse-distance weights), trimesh
+``filter_taubin`` (counts single steps: shown at the same number of iterations, as the
+issue measured it, and at twice as many, the same number of steps). Laplacian: scanmesh
+against Open3D ``filter_smooth_laplacian``. Each whole call (operator built from the
+mesh included), interleaved per repeat, median of ``--repeats``; the first scanmesh call
+(numba compile or cache load) reported apart. Volume change, after / before - 1, of the
+signed volume; the bunny is open at the bottom, so it depends on the formula: sum of
+tetrahedra from the origin, from the input's centroid, and trimesh's ``Trimesh.volume``
+(its divergence-theorem integral, which the issue's figures used).
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+BUNNY = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "bunny" / "reconstruction" / "bun_zipper.ply"
+
+
+def _timed(fn):
+    t = time.perf_counter()
+    out = fn()
+    return time.perf_counter() - t, out
+
+
+def _fmt(t):
+    return "—" if t is None else (f"{t * 1e3:.1f} ms" if t < 1 else f"{t:.2f} s")
+
+
+def _peers(V, F, iterations):
+    """name -> zero-argument callable returning smoothed vertices (n, 3), for the peers installed."""
+    runs = {}
+    try:
+        import trimesh
+
+        def trimesh_taubin(steps):
+            def run():
+                mesh = trimesh.Trimesh(V.copy(), F.copy(), process=False)
+                return np.asarray(trimesh.smoothing.filter_taubin(mesh, iterations=steps).vertices)
+
+            return run
+
+        runs[f"trimesh filter_taubin x{iterations} (steps)"] = trimesh_taubin(iterations)
+        runs[f"trimesh filter_taubin x{2 * iterations} (same steps)"] = trimesh_taubin(2 * iterations)
+    except ImportError:
+        pass
+    try:
+        import open3d as o3d
+
+        def o3d_mesh():
+            return o3d.geometry.TriangleMesh(o3d.utility.Vector3dVector(V), o3d.utility.Vector3iVector(F.astype(np.int32)))
+
+        runs[f"Open3D filter_smooth_taubin x{iterations}"] = lambda: np.asarray(
+            o3d_mesh().filter_smooth_taubin(number_of_iterations=iterations).vertices
+        )
+        runs[f"Open3D filter_smooth_laplacian x{iterations}"] = lambda: np.asarray(
+            o3d_mesh().filter_smooth_laplacian(number_of_iterations=iterations, lambda_filter=0.5).vertices
+        )
+    except ImportError:  # or libusb missing
+        pass
+    return runs
+
+
+def versions() -> str:
+    import numba
+
+    text = f"numpy {np.__version__}, numba {numba.__version__}"
+    for name in ("trimesh", "open3d"):
+        try:
+            module = __import__(name)
+            text += f", {name} {module.__version__}"
+        except ImportError:
+            text += f", {name} not installed"
+    return text
+
+
+def main(argv=None):
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--repeats", type=int, default=5)
+    parser.add_argument("--iterations", type=int, default=100)
+    args = parser.parse_args(argv)
+    import scanmesh
+    from scanmesh.smoothing import smooth
+
+    if not BUNNY.is_file():
+        print(f"bench_smooth: {BUNNY} not found; skipped")
+        return 0
+    mesh = scanmesh.read(BUNNY)
+    V, F = np.array(mesh.vertices), np.array(mesh.faces)
+    it = args.iterations
+    first, _ = _timed(lambda: smooth(mesh, iterations=1))
+    ours = {
+        f"scanmesh taubin x{it}": lambda: smooth(mesh, iterations=it).vertices,
+        f"scanmesh taubin x{it}, mu -0.53": lambda: smooth(mesh, iterations=it, mu=-0.53).vertices,
+        f"scanmesh taubin x{it}, boundary free": lambda: smooth(mesh, iterations=it, fixed_boundary=False).vertices,
+        f"scanmesh laplacian x{it}": lambda: smooth(mesh, method="laplacian", iterations=it).vertices,
+        f"scanmesh cotangent x{it}": lambda: smooth(mesh, method="cotangent", iterations=it).vertices,
+    }
+    runs = {**ours, **_peers(V, F, it)}
+    times = {name: [] for name in runs}
+    result = {}
+    for _ in range(args.repeats):
+        for name, fn in runs.items():
+            t, result[name] = _timed(fn)
+            times[name].append(t)
+    centroid = V.mean(axis=0)
+
+    def volume(X, apex):
+        a, b, c = (X[F[:, k]] - apex for k in range(3))
+        return float(np.einsum("ij,ij->", a, np.cross(b, c)) / 6.0)
+
+    v0, c0 = volume(V, np.zeros(3)), volume(V, centroid)
+    try:
+        import trimesh
+
+        def trimesh_volume(X):
+            return float(trimesh.Trimesh(X, F, process=False).volume)
+
+        t0 = trimesh_volume(V)
+    except ImportError:
+        trimesh_volume, t0 = None, None
+    median = {name: float(np.median(ts)) for name, ts in times.items()}
+    reference = median[f"scanmesh taubin x{it}"]
+    load = os.getloadavg()[0]
+    print(
+        f"# Smoothing, bunny {len(V):,} vertices / {len(F):,} faces, median of {args.repeats}, {time.strftime('%Y-%m-%d')}, "
+        f"{os.cpu_count()} CPUs, load {load:.1f}; {versions()}\n"
+    )
+    print("| run | time | scanmesh taubin / this | volume change: origin | centroid | trimesh .volume |")
+    print("|---|---|---|---|---|---|")
+    for name in runs:
+        X = np.asarray(result[name], dtype=np.float64)
+        change, centred = volume(X, np.zeros(3)) / v0 - 1.0, volume(X, centroid) / c0 - 1.0
+        theirs = "—" if trimesh_volume is None else f"{100 * (trimesh_volume(X) / t0 - 1.0):+.3f}%"
+        print(
+            f"| {name} | {_fmt(median[name])} | {reference / median[name]:.2f}x | {100 * change:+.3f}% "
+            f"| {100 * centred:+.3f}% | {theirs} |"
+        )
+    print(f"\nfirst scanmesh call (numba compile or on-disk cache load): {_fmt(first)}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

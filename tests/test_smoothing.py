@@ -1,0 +1,211 @@
+"""Smoothing: planes stay planes, noise goes down, Taubin keeps the volume, boundaries stay put."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+import scanmesh
+from scanmesh.geometry import Mesh
+from scanmesh.metrics.measures import corner_angles, signed_volume
+from scanmesh.smoothing import smooth
+from scanmesh.synthetic.tessellate import holed_square, icosphere
+
+METHODS = ("taubin", "laplacian", "cotangent")
+
+
+def _noisy_sphere(level=4, sigma=0.01, seed=0):
+    V, F = icosphere(level)
+    rng = np.random.default_rng(seed)
+    return Mesh(V * (1.0 + sigma * rng.standard_normal(len(V)))[:, None], F), Mesh(V, F)
+
+
+def _lattice(rows=14, cols=14, jitter=0.08, seed=1):
+    """A jittered equilateral lattice in the plane: ``(P (n, 2), F (m, 3))``, every angle acute."""
+    rng = np.random.default_rng(seed)
+    j, i = np.mgrid[0:rows, 0:cols]
+    P = np.column_stack([(i + 0.5 * (j % 2)).ravel(), (j * np.sqrt(3) / 2).ravel()]).astype(float)
+    P += rng.uniform(-jitter, jitter, P.shape)
+    at = np.arange(rows * cols).reshape(rows, cols)
+    faces = []
+    for r in range(rows - 1):
+        a, b, c, d = at[r, :-1], at[r, 1:], at[r + 1, :-1], at[r + 1, 1:]  # c, d: the row above
+        if r % 2 == 0:  # the row above is shifted right
+            faces += [np.column_stack([a, b, c]), np.column_stack([b, d, c])]
+        else:
+            faces += [np.column_stack([a, d, c]), np.column_stack([a, b, d])]
+    return P, np.concatenate(faces)
+
+
+def _rotation(seed):
+    q, _ = np.linalg.qr(np.random.default_rng(seed).normal(size=(3, 3)))
+    return q * np.sign(np.linalg.det(q))
+
+
+def _boundary_vertices(faces):
+    from scanmesh.mesh_topology import boundary_edges
+
+    return np.unique(boundary_edges(faces))
+
+
+@pytest.mark.parametrize("method", METHODS)
+def test_a_tilted_plane_stays_a_plane(method):
+    P, F = holed_square(1.0, (0.2, 0.1), 0.3, 12)
+    z = 0.3 * P[:, 0] - 0.7 * P[:, 1] + 2.0
+    rng = np.random.default_rng(0)
+    xy = P + rng.uniform(-0.01, 0.01, P.shape)  # irregular in the plane, still on it
+    V = np.column_stack([xy, 0.3 * xy[:, 0] - 0.7 * xy[:, 1] + 2.0])
+    out = smooth(Mesh(V, F), method=method, iterations=20)
+    residual = out.vertices[:, 2] - (0.3 * out.vertices[:, 0] - 0.7 * out.vertices[:, 1] + 2.0)
+    assert np.abs(residual).max() < 1e-12
+    assert not np.allclose(out.vertices, V)  # it did move (tangentially)
+    assert z.shape == (len(P),)
+
+
+@pytest.mark.parametrize("method", METHODS)
+def test_noise_on_a_sphere_goes_down(method):
+    noisy, _ = _noisy_sphere()
+    before = np.sqrt(np.mean((np.linalg.norm(noisy.vertices, axis=1) - 1.0) ** 2))
+    out = smooth(noisy, method=method, iterations=10)
+    r = np.linalg.norm(out.vertices, axis=1)
+    # distance to the true sphere after removing the uniform shrink (Laplacian's bias)
+    after = np.sqrt(np.mean((r / r.mean() - 1.0) ** 2))
+    assert after < 0.5 * before
+
+
+def test_taubin_keeps_the_volume_where_laplacian_shrinks():
+    noisy, truth = _noisy_sphere()
+    taubin = smooth(noisy, method="taubin", iterations=50).metadata["smoothing"]
+    laplacian = smooth(noisy, method="laplacian", iterations=50).metadata["smoothing"]
+    assert abs(taubin["volume_change"]) < 1e-3
+    assert laplacian["volume_change"] < -0.05
+    assert taubin["volume_before"] == pytest.approx(signed_volume(noisy.vertices, noisy.faces))
+    assert abs(taubin["volume_after"] / signed_volume(truth.vertices, truth.faces) - 1.0) < 2e-3
+
+
+def test_taubin_with_open3d_mu_inflates_as_documented():
+    noisy, _ = _noisy_sphere()
+    classic = smooth(noisy, iterations=50, mu=-0.53).metadata["smoothing"]["volume_change"]
+    assert classic > 5e-3  # the pass band below 1/lam + 1/mu is amplified
+
+
+def test_bunny_taubin_100_iterations_volume_within_a_thousandth(shared_data):
+    bunny = scanmesh.read(shared_data / "bunny" / "reconstruction" / "bun_zipper.ply")
+    out = smooth(bunny, iterations=100)
+    change = signed_volume(out.vertices, out.faces) / signed_volume(bunny.vertices, bunny.faces) - 1.0
+    assert abs(change) < 1e-3
+    assert "volume_change" not in out.metadata["smoothing"]  # open mesh: not reported
+    assert out.metadata["smoothing"]["fixed_vertices"] == 223
+
+
+@pytest.mark.parametrize("method", METHODS)
+def test_boundary_is_fixed_unless_asked(method):
+    P, F = holed_square(1.0, (0.0, 0.0), 0.4, 10)
+    rng = np.random.default_rng(2)
+    V = np.column_stack([P, 0.05 * rng.standard_normal(len(P))])
+    boundary = _boundary_vertices(F)
+    assert len(boundary) > 0
+    fixed = smooth(Mesh(V, F), method=method, iterations=5)
+    assert np.array_equal(fixed.vertices[boundary], V[boundary])
+    assert fixed.metadata["smoothing"]["fixed_vertices"] == len(boundary)
+    free = smooth(Mesh(V, F), method=method, iterations=5, fixed_boundary=False)
+    assert not np.allclose(free.vertices[boundary], V[boundary])
+    assert free.metadata["smoothing"]["fixed_vertices"] == 0
+
+
+def test_input_is_not_modified_and_other_fields_are_kept():
+    noisy, _ = _noisy_sphere(level=2)
+    V = noisy.vertices.copy()
+    colored = noisy.with_(
+        normals=V / np.linalg.norm(V, axis=1, keepdims=True),
+        colors=np.full((len(V), 3), 7, np.uint8),
+        metadata={"source": "test"},
+    )
+    out = smooth(colored, iterations=4)
+    assert np.array_equal(colored.vertices, V)
+    assert out.faces is colored.faces or np.array_equal(out.faces, colored.faces)
+    assert np.array_equal(out.colors, colored.colors)
+    assert out.normals is None  # stale after moving the vertices
+    assert out.metadata["source"] == "test" and out.metadata["smoothing"]["method"] == "taubin"
+
+
+def test_cotangent_does_not_move_a_flat_acute_mesh():
+    P, F = _lattice()
+    flat = np.column_stack([P, np.zeros(len(P))])
+    assert np.degrees(corner_angles(flat, F)).max() < 90.0
+    V = flat @ _rotation(3).T + np.array([5.0, -3.0, 1.0])
+    interior = np.setdiff1d(np.arange(len(V)), _boundary_vertices(F))
+    cot = smooth(Mesh(V, F), method="cotangent", iterations=10)
+    # linear precision: with no clamped weight, the cotangent-weighted average of a flat star is its centre
+    assert np.abs(cot.vertices - V).max() < 1e-12
+    uniform = smooth(Mesh(V, F), method="laplacian", iterations=10)
+    assert np.abs(uniform.vertices[interior] - V[interior]).max() > 1e-3
+
+
+def test_cotangent_clamps_obtuse_weights():
+    # a fan around vertex 0 with one very obtuse face pair: negative weight clamped at 0
+    V = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0], [-1, 0, 0], [0, -0.05, 0]], float)
+    F = np.array([[0, 1, 2], [0, 2, 3], [0, 3, 4], [0, 4, 1]])
+    out = smooth(Mesh(V, F), method="cotangent", iterations=1, fixed_boundary=True)
+    assert np.array_equal(out.vertices, V)  # all vertices are on the boundary
+    out = smooth(Mesh(V, F), method="cotangent", iterations=1, fixed_boundary=False, lam=1.0)
+    assert np.isfinite(out.vertices).all()
+    # vertex 0 moves to a convex combination of its neighbours: inside their box
+    assert (out.vertices[0] >= V[1:].min(axis=0) - 1e-15).all() and (out.vertices[0] <= V[1:].max(axis=0) + 1e-15).all()
+
+
+def test_vertices_in_no_face_stay_and_zero_iterations_is_identity():
+    noisy, _ = _noisy_sphere(level=2)
+    V = np.vstack([noisy.vertices, [[9.0, 9.0, 9.0]]])
+    out = smooth(Mesh(V, noisy.faces), iterations=3)
+    assert np.array_equal(out.vertices[-1], V[-1])
+    assert np.array_equal(smooth(noisy, iterations=0).vertices, noisy.vertices)
+
+
+def test_closed_mesh_reports_volume():
+    noisy, _ = _noisy_sphere(level=2)
+    info = smooth(noisy, method="laplacian", iterations=2).metadata["smoothing"]
+    assert info["volume_after"] < info["volume_before"]
+    assert info["volume_change"] == pytest.approx(info["volume_after"] / info["volume_before"] - 1.0)
+
+
+@settings(max_examples=25, deadline=None, suppress_health_check=list(HealthCheck))
+@given(
+    seed=st.integers(0, 2**31),
+    method=st.sampled_from(METHODS),
+    offset=st.sampled_from([0.0, 1e3, 1e6]),
+)
+def test_smoothing_commutes_with_rigid_motions(seed, method, offset):
+    noisy, _ = _noisy_sphere(level=2, seed=seed % 1000)
+    R = _rotation(seed)
+    t = np.array([offset, -offset, 0.5 * offset])
+    moved = Mesh(noisy.vertices @ R.T + t, noisy.faces)
+    a = smooth(noisy, method=method, iterations=3).vertices @ R.T + t
+    b = smooth(moved, method=method, iterations=3).vertices
+    assert np.abs(a - b).max() <= 1e-12 * max(1.0, offset) * 16
+
+
+@pytest.mark.parametrize(
+    "kwargs, message",
+    [
+        ({"method": "bilateral"}, "method must be one of"),
+        ({"iterations": -1}, "non-negative integer"),
+        ({"iterations": 2.5}, "non-negative integer"),
+        ({"lam": 0.0}, "lam must lie in"),
+        ({"lam": 0.5, "mu": -0.4}, "mu <= -lam"),
+    ],
+)
+def test_bad_options(kwargs, message):
+    noisy, _ = _noisy_sphere(level=1)
+    with pytest.raises(ValueError, match=message):
+        smooth(noisy, **kwargs)
+
+
+def test_non_finite_vertices_are_an_error():
+    V, F = icosphere(1)
+    V = V.copy()
+    V[3, 1] = np.nan
+    with pytest.raises(scanmesh.InvalidDataError, match="point 3"):
+        smooth(Mesh(V, F))
