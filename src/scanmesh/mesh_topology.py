@@ -250,6 +250,20 @@ def _face_roots(m, counts, indptr, efaces):
 
 
 @njit(cache=True)
+def _opposed(faces, counts, indptr, efaces, corners):
+    """Is every edge in at most two faces, traversed in opposite directions when in two?"""
+    for t in range(counts.shape[0]):
+        if counts[t] > 2:
+            return False
+        if counts[t] == 2:
+            p = indptr[t]
+            f, k, g, j = efaces[p], corners[p], efaces[p + 1], corners[p + 1]
+            if faces[f, k] != faces[g, j + 1 if j < 2 else 0]:
+                return False
+    return True
+
+
+@njit(cache=True)
 def _walk_loops(bu, bv, n):
     """Cut the boundary edges ``bu[i] -> bv[i]`` into simple vertex cycles.
 
@@ -398,11 +412,12 @@ def face_components(faces, *, edges: EdgeFaces | None = None) -> tuple[np.ndarra
     ``0 .. count-1`` numbered in order of each component's first face, ``-1`` for
     degenerate faces."""
     _, table = _table(faces, None, edges)
-    labels, _ = root_labels(_face_roots(len(table.face_edges), table.counts, table.indptr, table.faces))
+    labels, count = root_labels(_face_roots(len(table.face_edges), table.counts, table.indptr, table.faces))
     good = table.face_edges[:, 0] >= 0  # degenerate faces are singletons: take them out, renumber
-    used, labels[good] = np.unique(labels[good], return_inverse=True)
-    labels[~good] = -1
-    return labels, len(used)
+    used = np.zeros(count, np.bool_)
+    used[labels[good]] = True
+    labels = np.where(good, (np.cumsum(used) - 1)[labels], -1)
+    return labels, int(used.sum())
 
 
 def components(faces, n_vertices: int, *, edges: EdgeFaces | None = None) -> tuple[np.ndarray, int]:
@@ -423,12 +438,7 @@ def is_consistently_oriented(faces, *, edges: EdgeFaces | None = None) -> bool:
     """True when no directed edge occurs in two faces: every edge shared by two faces is
     traversed in opposite directions (an edge in 3+ faces can never be)."""
     arr, table = _table(faces, None, edges)
-    if np.any(table.counts > 2):
-        return False
-    p = table.indptr[:-1][table.counts == 2]
-    f, k = table.faces[p], table.corners[p].astype(np.int64)
-    g, j = table.faces[p + 1], table.corners[p + 1].astype(np.int64)
-    return bool(np.all(arr[f, k] == arr[g, (j + 1) % 3]))
+    return bool(_opposed(arr, table.counts, table.indptr, table.faces, table.corners))
 
 
 def euler_characteristic(faces, n_vertices: int, *, edges: EdgeFaces | None = None) -> int:

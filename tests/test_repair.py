@@ -1,0 +1,180 @@
+"""make_manifold: the result is an oriented 2-manifold subset of the input, dropping little."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+import scanmesh
+from scanmesh import mesh_topology as mt
+from scanmesh.errors import InvalidDataError
+from scanmesh.reconstruct.repair import make_manifold
+from tests.test_mesh_topology import closed_mesh, damaged_meshes, face_lists, torus_mesh
+
+
+@st.composite
+def random_meshes(draw):
+    """Random face lists (over-shared edges, bowties, repeats) on random vertex positions."""
+    faces, n = draw(face_lists())
+    verts = np.random.default_rng(draw(st.integers(0, 2**32 - 1))).normal(size=(n, 3))
+    return verts, faces
+
+
+def _signed_volumes(verts, faces):
+    labels, count = mt.face_components(faces)
+    p = verts[faces]
+    det = np.einsum("ij,ij->i", p[:, 0], np.cross(p[:, 1], p[:, 2]))
+    return labels, np.bincount(labels, weights=det, minlength=count) / 6
+
+
+def _check_manifold(verts, faces, out, report):
+    n = len(verts)
+    assert mt.nonmanifold_edges(out).shape == (0, 2)
+    assert mt.nonmanifold_vertices(out, n).size == 0
+    assert not mt.degenerate_faces(out).any()
+    assert len(np.unique(np.sort(out, axis=1), axis=0)) == len(out)  # no duplicates
+    assert mt.is_consistently_oriented(out)
+    # the output is the kept input faces, reversed where reported
+    expected = np.asarray(faces)[report.kept].copy()
+    expected[report.flipped] = expected[report.flipped][:, ::-1]
+    assert np.array_equal(out, expected)
+    assert np.all(np.diff(report.kept) > 0)
+    assert np.all(report.reason[report.kept] == 0) and np.count_nonzero(report.reason) == report.dropped
+    assert sum(v for k, v in report.counts().items() if k != "flipped") == report.dropped
+    # closed components face outward
+    labels, volumes = _signed_volumes(verts, out)
+    table = mt.edge_faces(out)
+    open_faces = (table.counts[table.face_edges] == 1).any(axis=1) if len(out) else np.zeros(0, bool)
+    closed = np.bincount(labels, weights=open_faces, minlength=len(volumes)) == 0
+    assert report.components == len(volumes) and report.closed_components == closed.sum()
+    assert np.all(volumes[closed] > 0)
+    # open components keep their input majority orientation
+    for c in np.flatnonzero(~closed):
+        assert report.flipped[labels == c].mean() <= 0.5
+
+
+@settings(max_examples=200, deadline=None)
+@given(st.one_of(random_meshes(), damaged_meshes()))
+def test_result_is_an_oriented_manifold(case):
+    verts, faces = case
+    out, report = make_manifold(verts, faces)
+    _check_manifold(verts, faces, out, report)
+    again, second = make_manifold(verts, out)  # idempotent
+    assert np.array_equal(again, out) and second.dropped == 0 and not second.flipped.any()
+
+
+@settings(max_examples=100, deadline=None)
+@given(damaged_meshes())
+def test_removing_faces_from_a_manifold_drops_nothing_else(case):
+    """Faces taken out of a closed oriented surface, some flipped, with no duplicates: the rest
+    stays (its vertices may be bowties only where the removal made them so)."""
+    verts, faces = case
+    faces = faces[np.unique(np.sort(faces, axis=1), axis=0, return_index=True)[1]]
+    out, report = make_manifold(verts, faces)
+    bowties = mt.nonmanifold_vertices(faces, len(verts))
+    if bowties.size == 0:
+        assert report.dropped == 0
+    _check_manifold(verts, faces, out, report)
+
+
+@pytest.mark.parametrize("kind", ["octahedron", "sphere", "torus"])
+def test_flipped_faces_and_inside_out_surfaces_are_turned_outward(kind):
+    verts, faces = closed_mesh(kind)
+    _, volumes = _signed_volumes(verts, faces)
+    assert volumes[0] > 0  # the fixtures are outward
+    rng = np.random.default_rng(3)
+    damaged = faces.copy()
+    flip = rng.random(len(faces)) < 0.3
+    damaged[flip] = damaged[flip][:, ::-1]
+    out, report = make_manifold(verts, damaged)
+    assert np.array_equal(out, faces) and np.array_equal(report.flipped, flip)
+    out, report = make_manifold(verts, faces[:, ::-1])
+    assert np.array_equal(out, faces) and report.flipped.all() and report.closed_components == 1
+
+
+def test_bowtie_keeps_the_bigger_fan():
+    verts = np.random.default_rng(0).normal(size=(7, 3))
+    faces = np.array([[0, 1, 2], [0, 2, 3], [0, 4, 5], [0, 5, 6], [0, 6, 4]])[[2, 0, 3, 1, 4]]
+    out, report = make_manifold(verts, faces)
+    assert report.counts()["nonmanifold_vertex"] == 2
+    assert sorted(map(sorted, out.tolist())) == [[0, 4, 5], [0, 4, 6], [0, 5, 6]]
+
+
+def test_edge_in_three_faces_keeps_the_preferred_two():
+    verts = np.array([[0, 0, 0], [1, 0, 0], [0.5, 1, 0], [0.5, -1, 0], [0.5, 0, 3]], np.float64)
+    faces = np.array([[0, 1, 2], [1, 0, 3], [0, 1, 4]])
+    out, report = make_manifold(verts, faces)  # default: the long-edged face 2 goes
+    assert report.kept.tolist() == [0, 1] and report.counts()["overshared_edge"] == 1
+    out, report = make_manifold(verts, faces, priority=[0.0, 1.0, 2.0])
+    assert report.kept.tolist() == [1, 2] and report.reason.tolist() == [3, 0, 0]
+
+
+def test_face_refused_for_an_edge_comes_back_when_a_rival_goes():
+    verts = np.random.default_rng(1).normal(size=(9, 3))
+    # Y and Z take edge 1-2 first, so X is refused; Y then loses vertex 3 to a bigger fan
+    faces = np.array([[1, 2, 3], [2, 1, 4], [3, 6, 7], [3, 7, 8], [1, 2, 5]])  # Y, Z, fan, fan, X
+    out, report = make_manifold(verts, faces, priority=[4.0, 3.0, 2.0, 2.0, 0.0])
+    assert report.kept.tolist() == [1, 2, 3, 4] and report.reason.tolist() == [4, 0, 0, 0, 0]
+    assert report.counts()["overshared_edge"] == 0 and not report.flipped.any()
+
+
+def test_duplicates_and_degenerate_faces():
+    verts, faces = closed_mesh("octahedron")
+    extra = np.array([[0, 0, 1], [4, 2, 0], [2, 4, 5], [5, 5, 5]])  # degenerate, duplicate (reversed), new
+    out, report = make_manifold(verts, np.concatenate([faces, extra]), priority=np.r_[np.ones(8), np.zeros(4)])
+    c = report.counts()
+    assert c["degenerate"] == 2 and c["duplicate"] == 1 and c["overshared_edge"] == 1
+    assert np.array_equal(out, faces)
+
+
+def test_mobius_strip_is_cut_to_be_orientable():
+    k = 7  # k quads along a strip with a half twist: bottom row 0..k-1, top row k..2k-1
+    t = np.arange(k) * np.pi / k
+    centre = np.stack([np.cos(2 * t), np.sin(2 * t), np.zeros(k)], 1)
+    across = 0.2 * np.stack([np.cos(t) * np.cos(2 * t), np.cos(t) * np.sin(2 * t), np.sin(t)], 1)
+    verts = np.concatenate([centre - across, centre + across])
+    quads = [(i, i + 1, k + i + 1, k + i) for i in range(k - 1)] + [(k - 1, k, 0, 2 * k - 1)]
+    faces = np.array([tri for a, b, c, d in quads for tri in ((a, b, c), (a, c, d))])
+    assert not mt.nonmanifold_edges(faces).size and not mt.nonmanifold_vertices(faces, 2 * k).size
+    assert len(mt.boundary_loops(faces)) == 1  # one boundary curve: a Moebius strip
+    out, report = make_manifold(verts, faces)
+    assert report.counts()["nonorientable"] >= 1 and report.dropped <= 2
+    assert mt.is_consistently_oriented(out)
+
+
+def test_empty_and_bad_input():
+    out, report = make_manifold(np.zeros((3, 3)), np.empty((0, 3), np.int32))
+    assert out.shape == (0, 3) and report.dropped == 0 and report.components == 0
+    with pytest.raises(InvalidDataError, match="priority"):
+        make_manifold(np.zeros((3, 3)), [[0, 1, 2]], priority=[1.0, 2.0])
+    with pytest.raises(InvalidDataError, match="non-finite"):
+        make_manifold(np.full((3, 3), np.nan), [[0, 1, 2]])
+    with pytest.raises(InvalidDataError, match="only 3 vertices"):
+        make_manifold(np.zeros((3, 3)), [[0, 1, 3]])
+
+
+def test_inputs_are_not_modified():
+    verts, faces = torus_mesh(5, 6)
+    faces = faces[:, ::-1].astype(np.int32)
+    keep_v, keep_f = verts.copy(), faces.copy()
+    verts.flags.writeable = faces.flags.writeable = False
+    out, _ = make_manifold(verts, faces)
+    assert out.dtype == np.int32
+    assert np.array_equal(verts, keep_v) and np.array_equal(faces, keep_f)
+
+
+def test_report_summary():
+    verts, faces = closed_mesh("sphere")
+    _, report = make_manifold(verts, np.concatenate([faces, faces[:1]]))
+    d = report.as_dict()
+    assert d["faces_in"] == len(faces) + 1 and d["dropped"]["duplicate"] == 1 and d["closed_components"] == 1
+    assert "dropped 1 duplicate" in report.summary_lines()[0]
+
+
+def test_bunny_is_left_as_it_is(shared_data):
+    mesh = scanmesh.read(shared_data / "bunny/reconstruction/bun_zipper.ply")
+    out, report = make_manifold(mesh.vertices, mesh.faces)
+    assert np.array_equal(out, mesh.faces) and report.dropped == 0 and not report.flipped.any()
+    assert report.components == 1 and report.closed_components == 0
