@@ -1,0 +1,266 @@
+"""Global registration without an initial pose: FPFH features, RANSAC, then ICP.
+
+Both point sets are voxel down-sampled, given normals (PCA, oriented towards the
+sensor) and FPFH descriptors (:mod:`.features`). Descriptors are matched in feature
+space (cKDTree), keeping mutual nearest neighbours. RANSAC draws three matches,
+rejects the draw unless the three pairwise distances agree between the two sides
+(edge-length pre-check), solves the pose by Kabsch and counts the matches it brings
+within the inlier distance with their oriented normals agreeing; the best pose is
+re-fitted to its inliers and refined by ICP, first on the down-sampled sets, then with
+a fixed sample of the source against the full target.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+
+import numpy as np
+from numba import njit
+from scipy.spatial import cKDTree
+
+from ..geometry import PointCloud
+from ..normals import estimate_normals
+from .features import fpfh, orient_towards
+from .icp import METHODS, align, cloud_arrays, evaluate, kabsch_kernel, point_tree, query_workers
+from .result import Alignment
+from .voxel import voxel_down_sample
+
+#: Default voxel size as a fraction of the target's bounding-box diagonal.
+VOXEL_FRACTION = 1.0 / 50.0
+#: FPFH radius and RANSAC inlier distance, in voxel sizes.
+FEATURE_RADIUS = 5.0
+INLIER_DISTANCE = 1.5
+#: Correspondence threshold of the refinement on the down-sampled sets, in voxel sizes.
+COARSE_THRESHOLD = 2.0
+#: Edge-length pre-check: the shorter of two corresponding edges must be at least this
+#: share of the longer one.
+EDGE_RATIO = 0.9
+#: RANSAC inliers need oriented normals within this angle (degrees) of each other.
+NORMAL_AGREEMENT = 60.0
+_COS_AGREEMENT = math.cos(math.radians(NORMAL_AGREEMENT))
+#: Descriptor matching: cKDTree ``eps`` (a match may be up to 1 + eps times farther than the nearest).
+MATCH_EPS = 1.0
+#: Below this many mutual matches, all source-to-target nearest matches are used.
+MIN_MUTUAL = 30
+#: Source points used by the final refinement against the full target (a fixed-seed sample).
+REFINE_SAMPLE = 3000
+
+
+def register_global(
+    source,
+    target,
+    *,
+    voxel_size: float | None = None,
+    refine: str | None = "point_to_plane",
+    threshold: float | None = None,
+    max_ransac_iterations: int = 100_000,
+    confidence: float = 0.999,
+    min_fitness: float = 0.25,
+    seed: int = 0,
+) -> Alignment:
+    """Register ``source`` onto ``target`` from no initial pose; returns an :class:`Alignment`.
+
+    ``source``, ``target``: PointCloud, Mesh or ``(n, 3)`` arrays, same units. Both are
+    voxel down-sampled at ``voxel_size`` (default :data:`VOXEL_FRACTION` x the target's
+    bounding-box diagonal); normals (k=16 PCA) are turned towards the cloud's
+    ``viewpoint`` when it has one, else towards +z (a scanner looking along -z, as in
+    Stanford scans); FPFH descriptors use a radius of :data:`FEATURE_RADIUS` voxels.
+    RANSAC (``seed`` fixes the draws, so the result is deterministic) stops after
+    ``max_ransac_iterations`` draws or once ``confidence`` is reached for the best
+    inlier ratio so far; inliers lie within :data:`INLIER_DISTANCE` voxels, their
+    normals within :data:`NORMAL_AGREEMENT` degrees.
+    ``refine``: the ICP method for the refinement (None: RANSAC's pose re-fitted to its
+    inliers only). Refinement runs on the down-sampled sets (threshold
+    :data:`COARSE_THRESHOLD` voxels), then a fixed sample of :data:`REFINE_SAMPLE` source
+    points against the full target with ``threshold`` (default: :func:`align`'s, from the
+    target's spacing). ``fitness``/``inlier_rmse`` are those of the last stage.
+    When the fitness is below ``min_fitness`` the result has ``degenerate=True`` and a
+    ``degenerate_reason`` saying the registration failed (no exception is raised).
+    """
+    start = time.perf_counter()
+    if refine is not None and refine not in METHODS:
+        raise ValueError(f"refine must be None or one of {', '.join(METHODS)}, got {refine!r}")
+    if not 0.0 < confidence < 1.0:
+        raise ValueError(f"confidence must lie in (0, 1), got {confidence}")
+    if int(max_ransac_iterations) < 1:
+        raise ValueError(f"max_ransac_iterations must be at least 1, got {max_ransac_iterations}")
+    src, _ = cloud_arrays(source, "source", caller="register_global")
+    tgt, tgt_normals = cloud_arrays(target, "target", caller="register_global")
+    if voxel_size is None:
+        voxel_size = VOXEL_FRACTION * float(np.linalg.norm(tgt.max(axis=0) - tgt.min(axis=0)))
+    if not (voxel_size > 0 and math.isfinite(voxel_size)):
+        raise ValueError(f"voxel_size must be positive and finite, got {voxel_size}")
+
+    src_ds, src_n, src_f = _describe(src, getattr(source, "viewpoint", None), voxel_size)
+    tgt_ds, tgt_n, tgt_f = _describe(tgt, getattr(target, "viewpoint", None), voxel_size)
+    corr_s, corr_t = _match(src_f, tgt_f)
+    T = np.eye(4)
+    draws, inliers = 0, 0
+    if len(corr_s) >= 3:
+        draws, inliers = _ransac(
+            src_ds[corr_s],
+            tgt_ds[corr_t],
+            src_n[corr_s],
+            tgt_n[corr_t],
+            INLIER_DISTANCE * voxel_size,
+            int(max_ransac_iterations),
+            confidence,
+            EDGE_RATIO,
+            seed,
+            T,
+        )
+    method = "fpfh_ransac" if refine is None else f"fpfh_ransac+{refine}"
+    if inliers < 3:
+        return _failed(T, draws, method, start, f"global registration failed: no consistent feature matches ({len(corr_s)} matches)")
+
+    n_iter = draws
+    converged = True
+    result = None
+    if refine is not None:
+        coarse_target = PointCloud(tgt_ds, normals=tgt_n)
+        result = align(src_ds, coarse_target, init=T, method=refine, threshold=COARSE_THRESHOLD * voxel_size, max_iterations=30)
+        n_iter += result.n_iter
+        sample = _sample(len(src), REFINE_SAMPLE, seed)
+        fine_target = tgt if tgt_normals is None else PointCloud(tgt, normals=tgt_normals)
+        result = align(src[sample], fine_target, init=result.transform, method=refine, threshold=threshold, max_iterations=30)
+        n_iter += result.n_iter
+        T, converged = result.transform, result.converged
+        fitness, rmse = result.fitness, result.inlier_rmse
+        threshold = result.threshold
+    else:
+        threshold = COARSE_THRESHOLD * voxel_size if threshold is None else threshold
+        fitness, rmse = evaluate(src_ds, tgt_ds, T, threshold)
+    degenerate, reason = (result.degenerate, result.degenerate_reason) if result is not None else (False, "")
+    failed = fitness < min_fitness
+    if failed:
+        degenerate, reason = True, f"global registration failed: fitness {fitness:.3f} below min_fitness {min_fitness}"
+    return Alignment(
+        transform=T,
+        fitness=fitness,
+        inlier_rmse=rmse,
+        n_iter=n_iter,
+        converged=converged and not failed,
+        degenerate=degenerate,
+        degenerate_reason=reason,
+        threshold=threshold,
+        method=method,
+        seconds=time.perf_counter() - start,
+    )
+
+
+def _describe(points, viewpoint, voxel_size):
+    """Down-sampled points, their oriented normals and FPFH descriptors."""
+    ds, _ = voxel_down_sample(points, voxel_size)
+    if len(ds) < 3:
+        return ds, np.zeros_like(ds), np.zeros((len(ds), 33))
+    tree = point_tree(ds)
+    normals = orient_towards(ds, estimate_normals(ds, k=16, tree=tree), viewpoint)
+    return ds, normals, fpfh(ds, normals, radius=FEATURE_RADIUS * voxel_size, tree=tree)
+
+
+def _match(src_f, tgt_f):
+    """Indices ``(corr_s, corr_t)`` of mutual nearest descriptors (all source->target
+    nearest ones when fewer than :data:`MIN_MUTUAL` are mutual)."""
+    if len(src_f) == 0 or len(tgt_f) == 0:
+        return np.zeros(0, np.int64), np.zeros(0, np.int64)
+    # approximate neighbours (within 2x the nearest distance, eps=1): 4x faster in 33-D,
+    # 97% the same on the bunny, and the mutual check drops most of the rest (measured)
+    _, fwd = cKDTree(tgt_f).query(src_f, eps=MATCH_EPS, workers=query_workers(len(src_f)))
+    _, back = cKDTree(src_f).query(tgt_f, eps=MATCH_EPS, workers=query_workers(len(tgt_f)))
+    mutual = np.flatnonzero(back[fwd] == np.arange(len(src_f)))
+    if len(mutual) < MIN_MUTUAL:
+        mutual = np.arange(len(src_f))
+    return mutual.astype(np.int64), fwd[mutual].astype(np.int64)
+
+
+def _sample(n, m, seed):
+    if n <= m:
+        return np.arange(n)
+    return np.sort(np.random.default_rng(seed).choice(n, m, replace=False))
+
+
+def _failed(T, n_iter, method, start, reason):
+    return Alignment(
+        transform=T,
+        fitness=0.0,
+        inlier_rmse=0.0,
+        n_iter=n_iter,
+        converged=False,
+        degenerate=True,
+        degenerate_reason=reason,
+        method=method,
+        seconds=time.perf_counter() - start,
+    )
+
+
+@njit(cache=True)
+def _edges_agree(ps, pt, a, b, ratio):
+    ls = math.sqrt((ps[a, 0] - ps[b, 0]) ** 2 + (ps[a, 1] - ps[b, 1]) ** 2 + (ps[a, 2] - ps[b, 2]) ** 2)
+    lt = math.sqrt((pt[a, 0] - pt[b, 0]) ** 2 + (pt[a, 1] - pt[b, 1]) ** 2 + (pt[a, 2] - pt[b, 2]) ** 2)
+    return min(ls, lt) >= ratio * max(ls, lt)
+
+
+@njit(cache=True)
+def _count_inliers(ps, pt, ns, nt, T, eps2, mask):
+    """Matches brought within sqrt(eps2) by ``T`` with their oriented normals agreeing
+    (angle under :data:`NORMAL_AGREEMENT` degrees); marks them in ``mask``."""
+    count = 0
+    for i in range(ps.shape[0]):
+        d2 = 0.0
+        dot = 0.0
+        for a in range(3):
+            v = T[a, 0] * ps[i, 0] + T[a, 1] * ps[i, 1] + T[a, 2] * ps[i, 2] + T[a, 3] - pt[i, a]
+            d2 += v * v
+            dot += (T[a, 0] * ns[i, 0] + T[a, 1] * ns[i, 1] + T[a, 2] * ns[i, 2]) * nt[i, a]
+        mask[i] = d2 < eps2 and dot > _COS_AGREEMENT
+        count += mask[i]
+    return count
+
+
+@njit(cache=True)
+def _ransac(ps, pt, ns, nt, eps, max_draws, confidence, edge_ratio, seed, out):
+    """Best pose (written into ``out``) over random 3-match draws from the matched points
+    ``ps``, ``pt`` with oriented normals ``ns``, ``nt`` (all (m, 3)); returns (draws, inliers)."""
+    np.random.seed(seed)
+    m = ps.shape[0]
+    eps2 = eps * eps
+    best = 0
+    needed = max_draws
+    mask = np.zeros(m, np.bool_)
+    best_mask = np.zeros(m, np.bool_)
+    T = np.eye(4)
+    tri_s = np.empty((3, 3))
+    tri_t = np.empty((3, 3))
+    draws = 0
+    while draws < min(max_draws, needed):
+        draws += 1
+        i = np.random.randint(m)
+        j = np.random.randint(m)
+        k = np.random.randint(m)
+        if i == j or j == k or i == k:
+            continue
+        if not (_edges_agree(ps, pt, i, j, edge_ratio) and _edges_agree(ps, pt, j, k, edge_ratio) and _edges_agree(ps, pt, i, k, edge_ratio)):
+            continue
+        for a in range(3):
+            tri_s[0, a], tri_s[1, a], tri_s[2, a] = ps[i, a], ps[j, a], ps[k, a]
+            tri_t[0, a], tri_t[1, a], tri_t[2, a] = pt[i, a], pt[j, a], pt[k, a]
+        kabsch_kernel(tri_s, tri_t, T)
+        count = _count_inliers(ps, pt, ns, nt, T, eps2, mask)
+        if count > best:
+            best = count
+            best_mask[:] = mask
+            w = best / m
+            fail = 1.0 - w * w * w
+            needed = max_draws if fail >= 1.0 else (0 if fail <= 0.0 else math.ceil(math.log(1.0 - confidence) / math.log(fail)))
+    if best >= 3:
+        # re-fit to the inliers, twice (each fit can gather a few more)
+        for _ in range(2):
+            kabsch_kernel(ps[best_mask], pt[best_mask], out)
+            count = _count_inliers(ps, pt, ns, nt, out, eps2, mask)
+            if count < best:
+                break
+            best = count
+            best_mask[:] = mask
+        kabsch_kernel(ps[best_mask], pt[best_mask], out)
+    return draws, best

@@ -1,0 +1,452 @@
+"""Iterative closest point: point-to-point (Kabsch/Umeyama) and point-to-plane (Chen–Medioni).
+
+:func:`align` refines a rigid pose ``source -> target`` from an initial guess. Each
+iteration pairs every source point with its nearest target point (cKDTree), rejects
+pairs farther than the threshold, optionally keeps only the closest share (trimming,
+for partial overlap), and solves for the pose update in closed form (point-to-point)
+or from the linearized point-to-plane normal equations (6x6). A voxel pyramid runs
+the same loop coarse to fine. The conditioning of the point-to-plane system tells
+when the geometry cannot fix all six degrees of freedom (a plane sliding on a plane).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+
+import numpy as np
+from numba import njit
+from scipy.spatial import cKDTree
+
+from ..errors import DegenerateInputError
+from ..geometry import Mesh, PointCloud, check_finite, real_points
+from ..normals import _pca_kernel  # the PCA of estimate_normals, for a subset of points
+from ..transforms import is_rotation
+from .result import Alignment
+from .voxel import voxel_down_sample
+
+METHODS = ("point_to_plane", "point_to_point")
+
+#: Eigenvalue ratio (smallest / largest) of the normalized point-to-plane system below
+#: which a direction counts as unconstrained: the result is flagged ``degenerate`` and
+#: the update does not move along that direction.
+DEGENERACY_RATIO = 1e-3
+
+#: Default correspondence threshold: this many times the target's median point spacing,
+#: but at most :data:`THRESHOLD_EXTENT` x the diagonal of its bounding box.
+THRESHOLD_SPACINGS = 10.0
+THRESHOLD_EXTENT = 1.0 / 50.0
+#: Voxel sizes of the "auto" pyramid, as fractions of the target's bounding-box diagonal
+#: (levels not coarser than 2 point spacings are left out), then full resolution.
+AUTO_LEVELS = (1.0 / 40.0, 1.0 / 100.0)
+#: A pyramid level's threshold is at least this many times its voxel size.
+LEVEL_THRESHOLD = 4.0
+#: Weight of point-to-point equations added to the point-to-plane ones on the coarse
+#: levels: it damps the tangential sliding that makes plain point-to-plane steps
+#: diverge from far poses (measured: success from 10-20 degrees 80% -> 95% on Blob scans).
+COARSE_POINT_WEIGHT = 0.1
+
+_SPACING_SAMPLE = 2000
+#: Queries of fewer points run on one thread: scipy starts its worker threads on every
+#: call, which costs more than it saves below about this size (measured on bunny ICP).
+_PARALLEL_QUERY = 20_000
+
+
+def point_tree(points: np.ndarray) -> cKDTree:
+    """A cKDTree on ``points (n, 3)`` built for scans: sliding-midpoint splits, no node
+    shrinking — about 2x faster to build and 1.5x faster to query on the bunny scans
+    than scipy's default balanced tree (measured)."""
+    return cKDTree(points, balanced_tree=False, compact_nodes=False)
+
+
+def query_workers(n: int) -> int:
+    """The ``workers`` argument for a cKDTree query of ``n`` points."""
+    return -1 if n >= _PARALLEL_QUERY else 1
+
+
+
+def align(
+    source,
+    target,
+    *,
+    init=None,
+    method: str = "point_to_plane",
+    threshold: float | None = None,
+    max_iterations: int = 50,
+    trim: float = 0.5,
+    voxel_sizes=None,
+    tolerance: float = 1e-3,
+) -> Alignment:
+    """Refine the rigid pose of ``source`` onto ``target`` by ICP; returns an :class:`Alignment`.
+
+    ``source``, ``target``: PointCloud, Mesh (its vertices) or ``(n, 3)`` array, same units.
+    Target normals are taken from the PointCloud/Mesh when present at full resolution,
+    else estimated (:func:`scanmesh.normals.estimate_normals`, k=16; their sign does not
+    matter); only point-to-plane uses them in the loop.
+    ``init``: ``(4, 4)`` initial rigid source->target transform (identity when None).
+    ``method``: ``"point_to_plane"`` (linearized Chen–Medioni, 6x6 normal equations) or
+    ``"point_to_point"`` (closed-form Kabsch/Umeyama step, no scale).
+    ``threshold``: correspondence rejection distance at the finest level, in the points'
+    units; default :data:`THRESHOLD_SPACINGS` x the median nearest-neighbour spacing of
+    the target, at most :data:`THRESHOLD_EXTENT` x its bounding-box diagonal. Each
+    pyramid level uses max(threshold, :data:`LEVEL_THRESHOLD` x its voxel size).
+    ``trim``: share in (0, 1] of the distance-accepted correspondences kept each
+    iteration at the finest level, the closest ones (trimmed ICP; 1.0 keeps all). The
+    default 0.5 suits overlaps down to about half. Point-to-plane's coarser levels keep
+    all of them and add :data:`COARSE_POINT_WEIGHT` x the point-to-point equations (for
+    reach); point-to-point trims at every level.
+    ``voxel_sizes``: None = full resolution only; ``"auto"`` = voxels of
+    :data:`AUTO_LEVELS` x the target's bounding-box diagonal, then full resolution; or
+    a sequence of voxel edge lengths, coarse to fine (0 = full resolution).
+    ``max_iterations``: per level. ``tolerance``: a level ends when an update moves no
+    matched source point more than ``tolerance`` x that level's threshold.
+    ``fitness`` and ``inlier_rmse`` are those of the finest level's points at the
+    final pose. ``degenerate`` is set when the point-to-plane system at the final pose
+    has an eigenvalue below :data:`DEGENERACY_RATIO` x its largest (after scaling the
+    rotation part by the size of the overlap): fewer than six constrained directions.
+    Raises :class:`~scanmesh.errors.DegenerateInputError` for fewer than 3 points in
+    either set, :class:`~scanmesh.errors.InvalidDataError` for non-finite coordinates.
+    """
+    start = time.perf_counter()
+    if method not in METHODS:
+        raise ValueError(f"method must be one of {', '.join(METHODS)}, got {method!r}")
+    if not 0.0 < trim <= 1.0:
+        raise ValueError(f"trim must lie in (0, 1], got {trim}")
+    if int(max_iterations) < 1:
+        raise ValueError(f"max_iterations must be at least 1, got {max_iterations}")
+    if not tolerance > 0:
+        raise ValueError(f"tolerance must be positive, got {tolerance}")
+    src, _ = cloud_arrays(source, "source", caller="align")
+    tgt, tgt_normals = cloud_arrays(target, "target", caller="align")
+    T = initial_transform(init)
+    sizes = _voxel_sizes(voxel_sizes)
+    full_tree = None
+    if threshold is None or sizes == "auto" or 0.0 in sizes:
+        full_tree = point_tree(tgt)
+    if threshold is None or sizes == "auto":
+        spacing = point_spacing(tgt, full_tree)
+    diagonal = float(np.linalg.norm(tgt.max(axis=0) - tgt.min(axis=0)))
+    if threshold is None:
+        threshold = min(THRESHOLD_SPACINGS * spacing, THRESHOLD_EXTENT * diagonal)
+    if not (threshold > 0 and math.isfinite(threshold)):
+        raise ValueError(f"threshold must be positive and finite, got {threshold}")
+    if sizes == "auto":
+        sizes = tuple(f * diagonal for f in AUTO_LEVELS if f * diagonal > 2.0 * spacing) + (0.0,)
+    n_iter = 0
+    converged = False
+    for k, size in enumerate(sizes):
+        last = k == len(sizes) - 1
+        level = _Level(src, tgt, tgt_normals, full_tree, size, max(threshold, LEVEL_THRESHOLD * size))
+        # point-to-plane's coarse levels: untrimmed and damped, for reach; the finest level
+        # (and every point-to-point level, which drifts on partial overlap untrimmed): trimmed
+        weight, level_trim = (COARSE_POINT_WEIGHT, 1.0) if not last and method == "point_to_plane" else (0.0, trim)
+        T, iters, converged, stats = _icp_level(level, T, method, int(max_iterations), level_trim, tolerance, weight)
+        n_iter += iters
+    fitness, rmse, system = stats
+    if not converged:
+        fitness, rmse, system = _evaluate_level(level, T, trim)
+    degenerate, reason = _degeneracy(system, level, T, trim)
+    return Alignment(
+        transform=T,
+        fitness=fitness,
+        inlier_rmse=rmse,
+        n_iter=n_iter,
+        converged=converged,
+        degenerate=degenerate,
+        degenerate_reason=reason,
+        threshold=level.threshold,
+        method=method,
+        seconds=time.perf_counter() - start,
+    )
+
+
+def evaluate(source, target, transform, threshold: float) -> tuple[float, float]:
+    """``(fitness, inlier_rmse)`` of ``transform`` applied to ``source`` against ``target``:
+    the share of source points with a target point within ``threshold``, and the RMS of
+    those distances (0 when there are none). Points' units; no normals needed."""
+    src, _ = cloud_arrays(source, "source", caller="evaluate")
+    tgt, _ = cloud_arrays(target, "target", caller="evaluate")
+    T = initial_transform(transform)
+    d, _ = point_tree(tgt).query(src @ T[:3, :3].T + T[:3, 3], distance_upper_bound=threshold, workers=query_workers(len(src)))
+    ok = np.isfinite(d)
+    count = int(ok.sum())
+    return count / len(src), float(np.sqrt(np.mean(d[ok] ** 2))) if count else 0.0
+
+
+def information_matrix(source, target, transform, threshold: float) -> np.ndarray:
+    """``(6, 6) float64`` information matrix of a registered pair, for pose graphs.
+
+    Over the source points with a target point within ``threshold`` after
+    ``transform``: the sum of ``J.T @ J`` with ``J = [[0, z, -y, 1, 0, 0], [-z, 0, x, 0, 1, 0],
+    [y, -x, 0, 0, 0, 1]]`` at each corresponding target point ``(x, y, z)``, i.e. the
+    Gauss–Newton matrix of point-to-point residuals for a small target-frame motion with
+    parameters (rotation vector, translation) — Open3D's convention.
+    """
+    src, _ = cloud_arrays(source, "source", caller="information_matrix")
+    tgt, _ = cloud_arrays(target, "target", caller="information_matrix")
+    T = initial_transform(transform)
+    d, j = point_tree(tgt).query(src @ T[:3, :3].T + T[:3, 3], distance_upper_bound=threshold, workers=query_workers(len(src)))
+    q = tgt[j[np.isfinite(d)]]
+    x, y, z = q[:, 0], q[:, 1], q[:, 2]
+    info = np.zeros((6, 6))
+    # sum over points of J^T J, written out: J = [-[q]x | I]
+    info[:3, :3] = np.array(
+        [
+            [np.sum(y * y + z * z), -np.sum(x * y), -np.sum(x * z)],
+            [-np.sum(x * y), np.sum(x * x + z * z), -np.sum(y * z)],
+            [-np.sum(x * z), -np.sum(y * z), np.sum(x * x + y * y)],
+        ]
+    )
+    s = q.sum(axis=0)
+    cross = np.array([[0.0, -s[2], s[1]], [s[2], 0.0, -s[0]], [-s[1], s[0], 0.0]])
+    info[:3, 3:] = cross
+    info[3:, :3] = cross.T
+    info[3:, 3:] = len(q) * np.eye(3)
+    return info
+
+
+def kabsch(source_points, target_points) -> np.ndarray:
+    """The rigid ``(4, 4)`` transform minimizing ``sum |T(source_i) - target_i|^2`` (no scale).
+
+    ``source_points``, ``target_points``: ``(m, 3)`` paired rows, ``m >= 3`` not all
+    collinear for a unique answer (otherwise one of the minimizers is returned).
+    Kabsch/Umeyama: SVD of the cross-covariance, with the reflection case corrected.
+    """
+    P = real_points(source_points, dims=(3,), caller="kabsch")
+    Q = real_points(target_points, dims=(3,), caller="kabsch")
+    if len(P) != len(Q) or len(P) < 3:
+        raise ValueError(f"kabsch needs two (m, 3) arrays with the same m >= 3, got {P.shape} and {Q.shape}")
+    out = np.eye(4)
+    kabsch_kernel(P, Q, out)
+    return out
+
+
+@njit(cache=True)
+def kabsch_kernel(P, Q, out):
+    """Kabsch on paired rows ``P, Q (m, 3) float64``; writes the 4x4 transform into ``out``."""
+    m = P.shape[0]
+    pc = np.zeros(3)
+    qc = np.zeros(3)
+    for i in range(m):
+        for a in range(3):
+            pc[a] += P[i, a]
+            qc[a] += Q[i, a]
+    pc /= m
+    qc /= m
+    H = np.zeros((3, 3))
+    for i in range(m):
+        for a in range(3):
+            da = P[i, a] - pc[a]
+            for b in range(3):
+                H[a, b] += da * (Q[i, b] - qc[b])
+    U, _, Vt = np.linalg.svd(H)
+    R = Vt.T @ U.T
+    if np.linalg.det(R) < 0.0:
+        Vt[2, :] = -Vt[2, :]
+        R = Vt.T @ U.T
+    for a in range(3):
+        for b in range(3):
+            out[a, b] = R[a, b]
+        out[a, 3] = qc[a] - (R[a, 0] * pc[0] + R[a, 1] * pc[1] + R[a, 2] * pc[2])
+
+
+def cloud_arrays(obj, name: str, *, caller: str) -> tuple[np.ndarray, np.ndarray | None]:
+    """``(points (n, 3) float64, normals (n, 3) or None)`` of a PointCloud, Mesh or array,
+    checked finite and with at least 3 points."""
+    normals = obj.normals if isinstance(obj, (PointCloud, Mesh)) else None
+    points = obj.points if isinstance(obj, (PointCloud, Mesh)) else real_points(obj, dims=(3,), caller=caller)
+    check_finite(points, f"{caller} ({name})")
+    if len(points) < 3:
+        raise DegenerateInputError(f"{caller}: the {name} has {len(points)} points; at least 3 are needed")
+    return points, normals
+
+
+def initial_transform(init) -> np.ndarray:
+    """``init`` as a fresh rigid ``(4, 4) float64`` (identity for None); ValueError if not rigid."""
+    if init is None:
+        return np.eye(4)
+    T = np.array(init, dtype=np.float64)
+    if T.shape != (4, 4) or not np.isfinite(T).all():
+        raise ValueError(f"init must be a finite 4x4 transform, got shape {T.shape}")
+    if not (is_rotation(T[:3, :3]) and np.array_equal(T[3], [0.0, 0.0, 0.0, 1.0])):
+        raise ValueError("init must be rigid: a rotation block and last row (0, 0, 0, 1)")
+    return T
+
+
+def point_spacing(points: np.ndarray, tree: cKDTree) -> float:
+    """Median nearest-neighbour distance of ``points`` (over a fixed sample of at most 2000)."""
+    n = len(points)
+    sample = points if n <= _SPACING_SAMPLE else points[np.random.default_rng(0).choice(n, _SPACING_SAMPLE, replace=False)]
+    d, _ = tree.query(sample, k=2, workers=query_workers(len(sample)))
+    spacing = float(np.median(d[:, 1]))
+    if not spacing > 0:
+        raise DegenerateInputError("the target's points coincide (zero spacing); cannot default the threshold", hint="pass threshold=")
+    return spacing
+
+
+def _voxel_sizes(voxel_sizes):
+    if voxel_sizes is None:
+        return (0.0,)
+    if isinstance(voxel_sizes, str):
+        if voxel_sizes != "auto":
+            raise ValueError(f"voxel_sizes must be None, 'auto' or a sequence of sizes, got {voxel_sizes!r}")
+        return "auto"
+    sizes = tuple(float(v) for v in voxel_sizes)
+    if not sizes or any(not (v >= 0 and math.isfinite(v)) for v in sizes):
+        raise ValueError(f"voxel_sizes must be non-negative and finite, coarse to fine, got {voxel_sizes!r}")
+    return sizes
+
+
+class _Level:
+    """Source and target of one pyramid level, the target's tree, and its normals (given,
+    or estimated on first use for just the target points that get matched)."""
+
+    def __init__(self, src, tgt, tgt_normals, full_tree, size, threshold):
+        self.threshold = threshold
+        if size > 0:
+            self.source, _ = voxel_down_sample(src, size)
+            self.target, _ = voxel_down_sample(tgt, size)
+            self.tree = point_tree(self.target)
+            tgt_normals = None
+        else:
+            self.source, self.target = src, tgt
+            self.tree = full_tree if full_tree is not None else point_tree(tgt)
+        self._normals = tgt_normals
+        self._known = None if tgt_normals is None else np.ones(len(self.target), dtype=bool)
+
+    def normals_at(self, j: np.ndarray) -> np.ndarray:
+        """Unit normals ``(len(j), 3)`` of target points ``j`` (signs arbitrary)."""
+        if self._known is None:
+            self._normals = np.empty((len(self.target), 3))
+            self._known = np.zeros(len(self.target), dtype=bool)
+        missing = np.unique(j[~self._known[j]])
+        if len(missing):
+            # the full cloud's normals cost ~100 ms at 40k points; ICP touches a fraction of them
+            _, nbr = self.tree.query(self.target[missing], k=min(16, len(self.target)), workers=query_workers(len(missing)))
+            fresh = np.empty((len(missing), 3))
+            _pca_kernel(self.target, np.ascontiguousarray(nbr, dtype=np.int64), fresh)
+            self._normals[missing] = fresh
+            self._known[missing] = True
+        return self._normals[j]
+
+
+def _matches(level: _Level, T: np.ndarray, trim: float):
+    """Current correspondences after trimming: (moved source points (m, 3), their target
+    indices (m,)), and the fitness and RMSE of all distance-accepted ones (before trimming)."""
+    p = level.source @ T[:3, :3].T + T[:3, 3]
+    d, j = level.tree.query(p, distance_upper_bound=level.threshold, workers=query_workers(len(p)))
+    ok = np.flatnonzero(np.isfinite(d))
+    count = len(ok)
+    fitness = count / len(p)
+    rmse = float(np.sqrt(np.mean(d[ok] ** 2))) if count else 0.0
+    if trim < 1.0 and count:
+        keep = max(math.ceil(trim * count), min(count, 6))
+        if keep < count:
+            ok = ok[np.argpartition(d[ok], keep - 1)[:keep]]
+    return p[ok], j[ok], fitness, rmse
+
+
+def _plane_system(p, q, n, point_weight=0.0):
+    """Normalized point-to-plane normal equations at paired ``p``, ``q``, target normals ``n``.
+
+    Unknowns x = (L w, t): rotation vector ``w`` about the centroid ``c`` of ``p`` scaled
+    by the RMS radius ``L``, translation ``t``. ``point_weight`` adds that multiple of the
+    point-to-point equations. Returns (H (6,6), g (6,), c, L).
+    """
+    c = p.mean(axis=0)
+    pc = p - c
+    L = float(np.sqrt(np.mean(np.einsum("ij,ij->i", pc, pc)))) or 1.0
+    A = np.empty((len(p), 6))
+    A[:, :3] = np.cross(pc, n) / L
+    A[:, 3:] = n
+    d = q - p
+    b = np.einsum("ij,ij->i", n, d)
+    H, g = A.T @ A, A.T @ b
+    if point_weight:
+        m = len(p)
+        H[:3, :3] += point_weight * (m * np.eye(3) - (pc.T @ pc) / L**2)
+        H[3:, 3:] += point_weight * m * np.eye(3)
+        g[:3] += point_weight * np.cross(pc, d).sum(axis=0) / L
+        g[3:] += point_weight * d.sum(axis=0)
+    return H, g, c, L
+
+
+def _rodrigues(w: np.ndarray) -> np.ndarray:
+    angle = float(np.linalg.norm(w))
+    if angle == 0.0:
+        return np.eye(3)
+    k = w / angle
+    K = np.array([[0.0, -k[2], k[1]], [k[2], 0.0, -k[0]], [-k[1], k[0], 0.0]])
+    return np.eye(3) + math.sin(angle) * K + (1.0 - math.cos(angle)) * (K @ K)
+
+
+def _plane_step(H, g, c, L):
+    """(pose update (4, 4), its rotation angle, its translation at the centroid) solving the
+    normalized system, not moving along directions whose eigenvalue is below
+    DEGENERACY_RATIO x the largest."""
+    vals, vecs = np.linalg.eigh(H)
+    keep = vals > DEGENERACY_RATIO * vals[-1]
+    x = vecs[:, keep] @ ((vecs[:, keep].T @ g) / vals[keep])
+    w = x[:3] / L
+    R = _rodrigues(w)
+    step = np.eye(4)
+    step[:3, :3] = R
+    step[:3, 3] = c + x[3:] - R @ c
+    return step, float(np.linalg.norm(w)), float(np.linalg.norm(x[3:]))
+
+
+def _icp_level(level: _Level, T, method, max_iterations, trim, tolerance, point_weight):
+    converged = False
+    stats = (0.0, 0.0, None)
+    iters = 0
+    for iters in range(1, max_iterations + 1):
+        p, j, fitness, rmse = _matches(level, T, trim)
+        system = None
+        if len(p) < 6:
+            stats = (fitness, rmse, None)
+            break
+        q = level.target[j]
+        if method == "point_to_plane":
+            normals = level.normals_at(j)
+            system = _plane_system(p, q, normals)
+            step, angle, shift = _plane_step(*(_plane_system(p, q, normals, point_weight) if point_weight else system))
+        else:
+            step = np.eye(4)
+            kabsch_kernel(p, q, step)
+            c = p.mean(axis=0)
+            angle = float(np.arccos(np.clip((np.trace(step[:3, :3]) - 1.0) / 2.0, -1.0, 1.0)))
+            shift = float(np.linalg.norm(step[:3, :3] @ c + step[:3, 3] - c))
+        stats = (fitness, rmse, system)
+        T = step @ T
+        pc = p - p.mean(axis=0)
+        radius = float(np.sqrt(np.max(np.einsum("ij,ij->i", pc, pc))))
+        if angle * radius + shift <= tolerance * level.threshold:
+            converged = True
+            break
+    return T, iters, converged, stats
+
+
+def _evaluate_level(level: _Level, T, trim):
+    p, j, fitness, rmse = _matches(level, T, trim)
+    system = _plane_system(p, level.target[j], level.normals_at(j)) if len(p) >= 6 else None
+    return fitness, rmse, system
+
+
+def _degeneracy(system, level: _Level, T, trim) -> tuple[bool, str]:
+    if system is None:
+        p, j, _, _ = _matches(level, T, trim)
+        if len(p) < 6:
+            return True, f"only {len(p)} correspondences within the threshold {level.threshold:.3g}: the pose is not determined"
+        system = _plane_system(p, level.target[j], level.normals_at(j))
+    vals, vecs = np.linalg.eigh(system[0])
+    weak = vals < DEGENERACY_RATIO * vals[-1]
+    if not weak.any():
+        return False, ""
+    names = []
+    for v in vecs[:, weak].T:
+        rot, trans = np.linalg.norm(v[:3]), np.linalg.norm(v[3:])
+        names.append("rotation" if rot > 2 * trans else "translation" if trans > 2 * rot else "screw motion")
+    return True, (
+        f"ill-conditioned: {int(weak.sum())} of 6 degrees of freedom unconstrained ({', '.join(names)}); "
+        "the surfaces can slide on each other (e.g. plane on plane)"
+    )

@@ -1,0 +1,135 @@
+"""Global registration (FPFH + RANSAC + ICP): synthetic scans in random poses over many
+seeds, determinism, failure reported without raising, FPFH invariances, and the real
+bun045 -> bun000 pair from no initial pose."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from test_icp import pose_error, random_rotation
+
+from scanmesh import synthetic
+from scanmesh.alignment import register_global
+from scanmesh.alignment.features import FPFH_LENGTH, fpfh, orient_towards
+from scanmesh.geometry import PointCloud
+from scanmesh.normals import estimate_normals
+from scanmesh.transforms import apply_transform, invert_rigid, rigid, rotation_angle_deg
+
+
+def moved(cloud: PointCloud, M: np.ndarray) -> PointCloud:
+    """``cloud`` rigidly moved by ``M`` (points and sensor pose)."""
+    return PointCloud(apply_transform(cloud.points, M), viewpoint=M @ cloud.viewpoint)
+
+
+@pytest.fixture(scope="module")
+def blob_scans():
+    """Eight pairs of noisy Blob scans (1% outliers) 40-70 degrees apart around the shape."""
+    shape = synthetic.Blob()
+    camera = synthetic.OrthographicCamera(110, 110, 4.0 / 110)
+    c = shape.bounding_sphere[0]
+    pairs = []
+    for seed in range(8):
+        rng = np.random.default_rng(100 + seed)
+        a0 = rng.uniform(0, 2 * math.pi)
+        a1 = a0 + math.radians(rng.uniform(40, 70))
+        el = rng.uniform(-0.3, 0.6, size=2)
+        poses = [synthetic.look_at(c + 4.0 * np.array([math.cos(a), math.sin(a), e]), c) for a, e in zip((a0, a1), el)]
+        scans = [synthetic.scan(shape, p, camera, noise=2e-3, outliers=0.01, seed=seed * 2 + k) for k, p in enumerate(poses)]
+        M = rigid(random_rotation(rng), rng.normal(size=3))  # any rotation of the source frame
+        truth = invert_rigid(scans[1].pose) @ scans[0].pose @ invert_rigid(M)
+        pairs.append((moved(scans[0].cloud, M), scans[1].cloud, truth))
+    return pairs
+
+
+def test_random_poses_are_recovered_over_seeds(blob_scans):
+    errors = []
+    for source, target, truth in blob_scans:
+        result = register_global(source, target)
+        errors.append(pose_error(result.transform, truth))
+        if errors[-1][0] < 1.0:
+            assert not result.degenerate and result.fitness > 0.4
+    rot = np.array([e[0] for e in errors])
+    shift = np.array([e[1] for e in errors])
+    assert np.mean(rot < 1.0) >= 7 / 8, rot  # success rate
+    assert np.median(rot) < 0.3 and np.median(shift) < 0.02, (rot, shift)
+
+
+def test_result_is_deterministic(blob_scans):
+    source, target, _ = blob_scans[0]
+    a, b = register_global(source, target, seed=3), register_global(source, target, seed=3)
+    np.testing.assert_array_equal(a.transform, b.transform)
+    assert a.n_iter == b.n_iter and a.method == "fpfh_ransac+point_to_plane"
+
+
+def test_unrelated_clouds_fail_without_raising(blob_scans):
+    _, target, _ = blob_scans[0]
+    noise = np.random.default_rng(0).uniform(-1, 1, size=(3000, 3))
+    result = register_global(noise, target)
+    assert result.degenerate and "failed" in result.degenerate_reason
+    assert not result.converged
+
+
+def test_without_refinement_ransac_alone_is_close(blob_scans):
+    source, target, truth = blob_scans[1]
+    coarse = register_global(source, target, refine=None)
+    assert coarse.method == "fpfh_ransac"
+    assert pose_error(coarse.transform, truth)[0] < 5.0
+
+
+# --- FPFH -------------------------------------------------------------------------------
+
+
+def test_fpfh_of_a_plane_is_the_flat_histogram():
+    # coplanar points with equal normals: every pair has theta = alpha = phi = 0, the middle bins
+    rng = np.random.default_rng(0)
+    pts = np.column_stack([rng.uniform(0, 1, (500, 2)), np.zeros(500)])
+    normals = np.tile([0.0, 0.0, 1.0], (500, 1))
+    f = fpfh(pts, normals, radius=0.15)
+    assert f.shape == (500, FPFH_LENGTH)
+    expected = np.zeros(FPFH_LENGTH)
+    expected[[5, 16, 27]] = 200.0  # own SPFH (100) + neighbours' weighted mean (100)
+    np.testing.assert_allclose(f, np.broadcast_to(expected, f.shape), atol=1e-9)
+
+
+def test_fpfh_is_invariant_to_rigid_motion():
+    pts, _ = synthetic.Blob().sample_surface(3000, seed=4)
+    normals = estimate_normals(pts)
+    normals = np.where((np.einsum("ij,ij->i", normals, pts) < 0)[:, None], -normals, normals)  # outward (star-shaped)
+    rng = np.random.default_rng(5)
+    M = rigid(random_rotation(rng), rng.normal(size=3))
+    a = fpfh(pts, normals, radius=0.3)
+    b = fpfh(apply_transform(pts, M), normals @ M[:3, :3].T, radius=0.3)
+    # bin edges can split a value moved by rounding: compare histograms, not exact bins
+    assert np.abs(a - b).sum(axis=1).max() < 1.0
+    assert np.allclose(a.sum(axis=1), b.sum(axis=1))
+
+
+def test_orient_towards_faces_the_sensor():
+    rng = np.random.default_rng(6)
+    pts = rng.normal(size=(100, 3))
+    normals = rng.normal(size=(100, 3))
+    normals /= np.linalg.norm(normals, axis=1, keepdims=True)
+    pose = rigid(np.eye(3), [0.0, 0.0, 10.0])
+    out = orient_towards(pts, normals, pose)
+    assert (np.einsum("ij,ij->i", out, pose[:3, 3] - pts) >= 0).all()
+    assert (orient_towards(pts, normals, None)[:, 2] >= 0).all()
+    np.testing.assert_array_equal(np.abs(out), np.abs(normals))
+
+
+# --- real data ---------------------------------------------------------------------------
+
+
+def test_bun045_onto_bun000_from_no_pose_within_the_goal(shared_data):
+    import scanmesh
+
+    scans = shared_data / "bunny" / "scans"
+    conf = scanmesh.read_conf(scans / "bun.conf")
+    source, target = scanmesh.read(scans / "bun045.ply"), scanmesh.read(scans / "bun000.ply")
+    truth = invert_rigid(conf.scans["bun000.ply"]) @ conf.scans["bun045.ply"]
+    result = register_global(source, target)
+    rot, shift = pose_error(result.transform, truth)
+    assert rot < 0.1 and shift < 1e-4, (rot, shift)
+    assert not result.degenerate and result.fitness > 0.9
+    assert rotation_angle_deg(result.transform) > 30  # it came from far: the scans are 34 degrees apart
