@@ -16,7 +16,7 @@ Scans: ``bun000.ply`` (Stanford range grid) and the Kinect frame ``capture0001.p
   ``--no-open3d`` or when Open3D cannot be imported.
 
 "Spurious" faces are those the scan's own range-grid mesh does not cover
-(:func:`scanmesh.reconstruct.range_scan.uncovered_by_grid`). Reading the files is not
+(:func:`scanmesh.reconstruction.range_scan.uncovered_by_grid`). Reading the files is not
 timed; the first call of ours (numba compile or cache load) is reported apart.
 """
 
@@ -45,7 +45,7 @@ def _have_open3d():
 
 
 def _plain_input(cloud):
-    from scanmesh.reconstruct.range_scan import view_frame
+    from scanmesh.reconstruction.range_scan import view_frame
 
     frame = view_frame(cloud)
     return frame.project(cloud.points - frame.origin), frame
@@ -55,7 +55,7 @@ def _runners(cloud, with_open3d):
     from scipy.spatial import Delaunay
 
     from scanmesh import delaunay
-    from scanmesh.reconstruct.range_scan import reconstruct_range
+    from scanmesh.reconstruction.range_scan import reconstruct_range
 
     X, frame = _plain_input(cloud)
     runs = {
@@ -86,7 +86,7 @@ def _ball_pivoting(cloud, frame):
 
 def _table(path, repeats, with_open3d):
     import scanmesh
-    from scanmesh.reconstruct.range_scan import reconstruct_range, uncovered_by_grid
+    from scanmesh.reconstruction.range_scan import reconstruct_range, uncovered_by_grid
 
     cloud = scanmesh.read(DATA / path)
     t = time.perf_counter()

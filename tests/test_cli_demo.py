@@ -35,15 +35,15 @@ def _posed_points(folder, conf_name):
     return out
 
 
-def test_demo_writes_scans_poses_and_pictures(tmp_path, capsys):
+def test_demo_runs_the_whole_pipeline(tmp_path, capsys):
     out = tmp_path / "demo"
     assert cli.main(["demo", "--out", str(out)]) == 0
     text = capsys.readouterr().out
-    assert "5 scans" in text and "rms distance" in text and "total" in text
+    for stage in ("5 scans", "alignment", "surface", "vs truth", "smoothed", "range scan", "total"):
+        assert stage in text
     names = [f"blob_{k:03d}" for k in range(5)]
-    for name in names:
-        assert _png_size(out / f"{name}.png") == (640, 480)
-    assert _png_size(out / "merged.png") == _png_size(out / "truth.png") == (640, 480)
+    for picture in ("truth", "merged", "reconstruction", "smoothed", "blob_000_range"):
+        assert _png_size(out / f"{picture}.png") == (640, 480)
     truth = scanmesh.read(out / "blob_truth.ply")
     assert isinstance(truth, scanmesh.Mesh) and len(truth.faces) > 10000
     posed = _posed_points(out, "blob.conf")
@@ -53,6 +53,24 @@ def test_demo_writes_scans_poses_and_pictures(tmp_path, capsys):
         assert cloud.grid is not None and cloud.grid.shape == (160, 160)
         dist = blob.distance(world)
         assert np.sqrt(np.mean(dist**2)) < 0.0025  # the demo's range noise is 0.002
+    # the poses found from nothing agree with the truth (relative to scan 0)
+    found = read_conf(out / "blob_aligned.conf").scans
+    true = read_conf(out / "blob.conf").scans
+    base = np.linalg.inv(true["blob_000.ply"])
+    for name, pose in found.items():
+        delta = np.linalg.inv(base @ true[name]) @ pose
+        assert np.degrees(np.arccos(np.clip((np.trace(delta[:3, :3]) - 1) / 2, -1, 1))) < 0.5
+        assert np.linalg.norm(delta[:3, 3]) < 0.01
+    # the reconstruction is one closed, oriented, manifold surface close to the truth
+    mesh = scanmesh.read(out / "reconstruction.ply")
+    q = scanmesh.quality(mesh)
+    assert q.nonmanifold_edges == 0 and q.nonmanifold_vertices == 0 and q.consistently_oriented
+    assert q.components == 1 and q.boundary_loops <= 2
+    assert np.abs(blob.distance(mesh.vertices)).max() < 0.02
+    smoothed = scanmesh.read(out / "smoothed.ply")
+    assert np.array_equal(smoothed.faces, mesh.faces)
+    single = scanmesh.read(out / "blob_000_range.ply")
+    assert len(single.faces) > 10000
 
 
 def test_synth_writes_reproducible_posed_scans(tmp_path, capsys):

@@ -95,3 +95,11 @@ def test_top_level_names_resolve_to_functions_and_classes():
     assert callable(scanmesh.delaunay) and callable(scanmesh.emst) and callable(scanmesh.voronoi)
     assert callable(scanmesh.convex_hull) and callable(scanmesh.render)
     assert scanmesh.synthetic.__name__ == "scanmesh.synthetic"
+
+
+def test_reconstruct_stays_a_function_after_its_package_is_imported():
+    # regression: a subpackage named like the function replaced scanmesh.reconstruct on import
+    import scanmesh
+    import scanmesh.reconstruction.merge  # noqa: F401
+
+    assert callable(scanmesh.reconstruct) and scanmesh.reconstruct.__module__ == "scanmesh.reconstruction"

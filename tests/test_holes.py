@@ -13,9 +13,9 @@ import scanmesh
 from scanmesh import mesh_topology as mt
 from scanmesh.errors import InvalidDataError
 from scanmesh.graph_kernels import csr_from_edges
-from scanmesh.reconstruct import holes
-from scanmesh.reconstruct.holes import DEFAULT_MAX_EDGES, fill_holes
-from scanmesh.reconstruct.repair import make_manifold
+from scanmesh.reconstruction import holes
+from scanmesh.reconstruction.holes import DEFAULT_MAX_EDGES, fill_holes
+from scanmesh.reconstruction.repair import make_manifold
 from scanmesh.synthetic.tessellate import icosphere
 from tests.test_mesh_topology import damaged_meshes
 

@@ -10,7 +10,7 @@ from scipy.spatial import cKDTree
 
 from scanmesh.errors import InvalidDataError
 from scanmesh.geometry import PointCloud
-from scanmesh.reconstruct.merge import _spacing, merge_scans
+from scanmesh.reconstruction.merge import _spacing, merge_scans
 from scanmesh.transforms import (
     apply_transform,
     invert_rigid,

@@ -11,7 +11,7 @@ from scanmesh import delaunay
 from scanmesh.errors import DegenerateInputError, InvalidDataError
 from scanmesh.geometry import PointCloud
 from scanmesh.predicates import orient2d
-from scanmesh.reconstruct.range_scan import (
+from scanmesh.reconstruction.range_scan import (
     reconstruct_range,
     uncovered_by_grid,
     view_frame,
@@ -67,7 +67,7 @@ def _check_common(mesh, points):
 def test_kth_ring_distance_against_knn(seed, k):
     from scipy.spatial import cKDTree
 
-    from scanmesh.reconstruct.range_kernels import kth_ring_distance
+    from scanmesh.reconstruction.range_kernels import kth_ring_distance
 
     X = np.random.default_rng(seed).random((300, 2))
     tri = delaunay(X)

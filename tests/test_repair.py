@@ -10,7 +10,7 @@ from hypothesis import strategies as st
 import scanmesh
 from scanmesh import mesh_topology as mt
 from scanmesh.errors import InvalidDataError
-from scanmesh.reconstruct.repair import make_manifold
+from scanmesh.reconstruction.repair import make_manifold
 from tests.test_mesh_topology import closed_mesh, damaged_meshes, face_lists, torus_mesh
 
 

@@ -40,6 +40,19 @@ _EXPORTS = {
     "orient3d": "scanmesh.predicates:orient3d",
     "synthetic": "scanmesh.synthetic",
     "render": "scanmesh.rendering:render",
+    "estimate_normals": "scanmesh.normals:estimate_normals",
+    "orient_normals": "scanmesh.normals:orient_normals",
+    "reconstruct": "scanmesh.reconstruction:reconstruct",
+    "merge_scans": "scanmesh.reconstruction.merge:merge_scans",
+    "make_manifold": "scanmesh.reconstruction.repair:make_manifold",
+    "fill_holes": "scanmesh.reconstruction.holes:fill_holes",
+    "smooth": "scanmesh.smoothing:smooth",
+    "quality": "scanmesh.metrics:quality",
+    "compare": "scanmesh.metrics:compare",
+    "Alignment": "scanmesh.alignment.result:Alignment",
+    "align": "scanmesh.alignment.icp:align",
+    "register_global": "scanmesh.alignment.global_registration:register_global",
+    "align_scans": "scanmesh.alignment.multiview:align_scans",
 }
 
 __all__ = sorted(_EXPORTS)

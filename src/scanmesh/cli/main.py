@@ -12,7 +12,7 @@ import importlib
 import sys
 import warnings
 
-VERBS = ["info", "convert", "triangulate", "hull", "emst", "synth", "render", "demo"]
+VERBS = ["info", "convert", "triangulate", "hull", "emst", "reconstruct", "smooth", "compare", "align", "synth", "render", "report", "demo"]
 
 
 def build_parser() -> argparse.ArgumentParser:

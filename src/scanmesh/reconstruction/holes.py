@@ -287,7 +287,7 @@ def fill_holes(vertices, faces, *, max_edges: int | None = DEFAULT_MAX_EDGES) ->
     vertices : ``(n, 3)`` float, finite.
     faces : ``(m, 3)`` int, an oriented manifold (every edge in at most two faces,
         consistently oriented, every vertex one fan) such as
-        :func:`~scanmesh.reconstruct.repair.make_manifold` returns; anything else raises
+        :func:`~scanmesh.reconstruction.repair.make_manifold` returns; anything else raises
         :class:`~scanmesh.errors.InvalidDataError`.
     max_edges : fill loops with at most this many edges (``None``: all). Default
         :data:`DEFAULT_MAX_EDGES` (16), which leaves the reference bunny's openings open
@@ -325,7 +325,7 @@ def fill_holes(vertices, faces, *, max_edges: int | None = DEFAULT_MAX_EDGES) ->
 
 
 def _require_oriented_manifold(arr: np.ndarray, n: int, table) -> None:
-    hint = "run scanmesh.reconstruct.repair.make_manifold first"
+    hint = "run scanmesh.reconstruction.repair.make_manifold first"
     if np.any(table.counts > 2):
         raise InvalidDataError(f"fill_holes needs a manifold mesh: {int((table.counts > 2).sum())} edges lie in more than two faces", hint=hint)
     if np.any(vertex_fans(arr, n, edges=table) > 1):

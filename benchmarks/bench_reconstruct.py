@@ -1,0 +1,226 @@
+"""Closed-object reconstruction: scanmesh ``reconstruct_surface`` against Open3D ball pivoting.
+
+Run: ``./dev python -m benchmarks.bench_reconstruct [--repeats 5] [--poisson] [--quick]``.
+
+Inputs: the vertices used by the faces of Stanford's bunny (``bun_zipper.ply``), the
+Georgia Tech horse and the dragon (``dragon_vrip_res4.obj``) from ``../shared/data``;
+each reference mesh is the quality yardstick. Timed, interleaved per repeat, median of
+``--repeats``:
+
+- *given normals*: ours (tangent Delaunay + repair + holes, ``reconstruct_surface`` on a
+  cloud with normals) against Open3D ball pivoting (radii 1, 2, 4 x mean spacing), both
+  given the same oriented normals (ours, estimated and oriented once beforehand);
+- *whole job* from bare points: ours against Open3D normals (KNN 30) +
+  ``orient_normals_consistent_tangent_plane`` + ball pivoting.
+
+Reported apart: numba compile time (first call with an empty cache) and the first call
+of a fresh process with the cache warm. Quality (``scanmesh.metrics``): faces against
+the reference, boundary edges, non-manifold edges / vertices, the share of the reference's
+Delaunay-recoverable faces recovered exactly, Hausdorff and mean distance (% of the
+reference diagonal). ``--poisson`` adds Open3D screened Poisson (depth 8, the 1% lowest
+density vertices trimmed), timed once.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+from benchmarks.bench_delaunay import versions
+
+DATA = Path(os.environ.get("SCANMESH_SHARED_DATA", Path(__file__).resolve().parents[1].parent / "shared" / "data"))
+INPUTS = {
+    "bunny": "bunny/reconstruction/bun_zipper.ply",
+    "horse": "horse/horse.ply",
+    "dragon": "dragon/dragon_vrip_res4.obj",
+}
+
+
+def _load(name):
+    """Used vertices ``(n, 3)`` of the reference and the reference re-indexed on them."""
+    from scanmesh import read
+    from scanmesh.geometry import Mesh
+
+    ref = read(DATA / INPUTS[name])
+    used = np.unique(ref.faces)
+    remap = np.full(len(ref.vertices), -1)
+    remap[used] = np.arange(len(used))
+    pts = np.ascontiguousarray(ref.vertices[used])
+    return pts, Mesh(pts, remap[ref.faces])
+
+
+def _open3d():
+    try:
+        import open3d as o3d
+    except ImportError:
+        return None
+    o3d.utility.set_verbosity_level(o3d.utility.VerbosityLevel.Error)
+    return o3d
+
+
+def _o3d_cloud(o3d, pts, normals=None):
+    pc = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(pts))
+    if normals is not None:
+        pc.normals = o3d.utility.Vector3dVector(normals)
+    return pc
+
+
+def _bpa(o3d, pc):
+    spacing = float(np.mean(pc.compute_nearest_neighbor_distance()))
+    radii = o3d.utility.DoubleVector([spacing, 2 * spacing, 4 * spacing])
+    return o3d.geometry.TriangleMesh.create_from_point_cloud_ball_pivoting(pc, radii)
+
+
+def _o3d_whole(o3d, pts):
+    pc = _o3d_cloud(o3d, pts)
+    pc.estimate_normals(o3d.geometry.KDTreeSearchParamKNN(30))
+    pc.orient_normals_consistent_tangent_plane(30)
+    return _bpa(o3d, pc)
+
+
+def _as_mesh(o3d_mesh):
+    from scanmesh.geometry import Mesh
+
+    return Mesh(np.asarray(o3d_mesh.vertices), np.asarray(o3d_mesh.triangles))
+
+
+def _timed(fn, *args):
+    t = time.perf_counter()
+    out = fn(*args)
+    return time.perf_counter() - t, out
+
+
+def _quality(mesh, ref):
+    from scanmesh import mesh_topology as mt
+    from scanmesh.metrics import compare
+
+    f, n = np.asarray(mesh.faces), len(mesh.vertices)
+    c = compare(mesh, ref).as_dict()
+    return {
+        "faces": len(f),
+        "faces_vs_ref": len(f) / len(ref.faces) - 1,
+        "boundary": len(mt.boundary_edges(f)),
+        "nm_edges": len(mt.nonmanifold_edges(f)),
+        "nm_vertices": len(mt.nonmanifold_vertices(f, n)),
+        "recovered": c["recovered_delaunay_share"],
+        "hausdorff": c["hausdorff_pct"],
+        "mean_to": c["mean_to_reference_pct"],
+        "mean_from": c["mean_from_reference_pct"],
+    }
+
+
+def _median(ts):
+    return float(np.median(ts)) if ts else None
+
+
+def _fmt_t(t):
+    return "—" if t is None else (f"{t * 1e3:.0f} ms" if t < 1 else f"{t:.2f} s")
+
+
+_FIRST_CALL = """
+import time, numpy as np
+from scanmesh.synthetic import Sphere
+pts, _ = Sphere().sample_surface(5000, seed=0)
+t = time.perf_counter()
+from scanmesh.reconstruction.surface import reconstruct_surface
+reconstruct_surface(pts, quiet=True)
+print(time.perf_counter() - t)
+"""
+
+
+def _first_call(env):
+    out = subprocess.run([sys.executable, "-c", _FIRST_CALL], env=env, capture_output=True, text=True, check=True)
+    return float(out.stdout)
+
+
+def _first_call_times():
+    with tempfile.TemporaryDirectory() as cache:
+        env = dict(os.environ, NUMBA_CACHE_DIR=cache)
+        cold = _first_call(env)
+        warm = min(_first_call(env) for _ in range(2))
+    return cold, warm
+
+
+def main(argv=None):
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--repeats", type=int, default=5)
+    parser.add_argument("--poisson", action="store_true", help="also Open3D screened Poisson (depth 8), once")
+    parser.add_argument("--quick", action="store_true", help="bunny only, 3 repeats")
+    parser.add_argument("--inputs", nargs="*", default=None)
+    args = parser.parse_args(argv)
+    names = args.inputs or (["bunny"] if args.quick else list(INPUTS))
+    repeats = 3 if args.quick else args.repeats
+    if not (DATA / "MANIFEST.md").is_file():
+        print(f"bench_reconstruct: shared data not found at {DATA}; skipped")
+        return 0
+    from scanmesh.geometry import PointCloud
+    from scanmesh.normals import estimate_normals, orient_normals
+    from scanmesh.reconstruction.surface import reconstruct_surface
+
+    o3d = _open3d()
+    load = os.getloadavg()[0]
+    print(f"# Closed-object reconstruction, median of {repeats}, {time.strftime('%Y-%m-%d')}, {os.cpu_count()} CPUs, "
+          f"load {load:.1f}; {versions(scipy=True)}" + (f", open3d {o3d.__version__}" if o3d else ", open3d not installed") + "\n")
+    reconstruct_surface(_load("bunny")[0][:3000], quiet=True)  # compile outside the timings
+    speed, quality = [], []
+    for name in names:
+        pts, ref = _load(name)
+        normals = orient_normals(pts, estimate_normals(pts))
+        cloud = PointCloud(pts, normals=normals)
+        t_ours_n, t_ours, t_bpa, t_o3d = [], [], [], []
+        for _ in range(repeats):
+            t, ours_n = _timed(reconstruct_surface, cloud)
+            t_ours_n.append(t)
+            if o3d:
+                t, bpa = _timed(_bpa, o3d, _o3d_cloud(o3d, pts, normals))
+                t_bpa.append(t)
+            t, ours = _timed(reconstruct_surface, pts)
+            t_ours.append(t)
+            if o3d:
+                t, whole = _timed(_o3d_whole, o3d, pts)
+                t_o3d.append(t)
+        row = (name, len(pts), _median(t_ours_n), _median(t_bpa), _median(t_ours), _median(t_o3d))
+        speed.append(row)
+        stages = {k: f"{v * 1e3:.0f}" for k, v in ours.metadata["seconds"].items()}
+        print(f"{name}: our stages (ms, last run) {stages}", flush=True)
+        quality.append((name, "scanmesh (own normals)", _quality(ours, ref)))
+        quality.append((name, "scanmesh (given normals)", _quality(ours_n, ref)))
+        if o3d:
+            quality.append((name, "Open3D BPA (given normals)", _quality(_as_mesh(bpa), ref)))
+            quality.append((name, "Open3D normals+orient+BPA", _quality(_as_mesh(whole), ref)))
+            if args.poisson:
+                pc = _o3d_cloud(o3d, pts, normals)
+                t0 = time.perf_counter()
+                mesh, dens = o3d.geometry.TriangleMesh.create_from_point_cloud_poisson(pc, depth=8)
+                dens = np.asarray(dens)
+                mesh.remove_vertices_by_mask(dens < np.quantile(dens, 0.01))
+                tp = time.perf_counter() - t0
+                quality.append((name, f"Open3D Poisson d8 trimmed ({_fmt_t(tp)}, once)", _quality(_as_mesh(mesh), ref)))
+        print(f"  ref faces {len(ref.faces)}", flush=True)
+
+    print("\n| input | points | ours, given normals | BPA, given normals | ratio | ours, whole job | Open3D normals+orient+BPA | ratio |")
+    print("|---|---|---|---|---|---|---|---|")
+    for name, n, a, b, c, d in speed:
+        r1 = f"{a / b:.2f}x" if b else "—"
+        r2 = f"{c / d:.2f}x" if d else "—"
+        print(f"| {name} | {n:,} | {_fmt_t(a)} | {_fmt_t(b)} | {r1} | {_fmt_t(c)} | {_fmt_t(d)} | {r2} |")
+    print("\n| input | method | faces (vs ref) | boundary edges | non-manifold edges / vertices | Delaunay-recoverable recovered | Hausdorff | mean to / from ref |")
+    print("|---|---|---|---|---|---|---|---|")
+    for name, method, q in quality:
+        rec = "—" if q["recovered"] is None else f"{100 * q['recovered']:.2f}%"
+        print(f"| {name} | {method} | {q['faces']:,} ({100 * q['faces_vs_ref']:+.2f}%) | {q['boundary']} | {q['nm_edges']} / {q['nm_vertices']} | {rec} | "
+              f"{q['hausdorff']:.3f}% | {q['mean_to']:.5f}% / {q['mean_from']:.5f}% |")
+    cold, warm = _first_call_times()
+    print(f"\nnumba: first call (5k-point sphere) with an empty cache (compile) {cold:.1f} s; fresh process, warm cache {warm:.2f} s")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

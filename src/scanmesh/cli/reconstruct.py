@@ -1,0 +1,109 @@
+"""``scanmesh reconstruct IN... -o OUT``: scans in, one triangle mesh out.
+
+One input is reconstructed as it is (``--method auto`` picks ``range`` for an organized
+scan or one with a viewpoint, ``surface`` for points all around an object). Several
+inputs are brought into one frame — by the poses of ``--conf`` (a Stanford ``.conf``
+naming the scans by file name), or, without it, by aligning them (``scanmesh align``'s
+multi-view registration) — merged with the overlaps thinned, and reconstructed as one
+closed object. ``--smooth taubin:10`` smooths the result before it is written.
+"""
+
+from __future__ import annotations
+
+from .common import add_read_options
+
+HELP = "reconstruct a triangle mesh from one scan or several (posed by --conf or aligned)"
+
+SMOOTH_METHODS = ("taubin", "laplacian", "cotangent")
+
+
+def add_arguments(parser) -> None:
+    parser.add_argument("inputs", nargs="+", metavar="IN", help="scans or point clouds to read (several are merged)")
+    parser.add_argument("-o", "--output", required=True, help="mesh file to write (.ply .obj .off .stl)")
+    parser.add_argument("--conf", metavar="FILE", help="Stanford .conf with the pose of each input (by file name)")
+    parser.add_argument("--method", choices=("auto", "range", "surface"), default="auto", help="default auto: range for one organized scan, else surface")
+    parser.add_argument("--smooth", metavar="METHOD:N", help="smooth the result, e.g. taubin:10 (methods: taubin, laplacian, cotangent)")
+    add_read_options(parser)
+
+
+def parse_smooth(text: str) -> tuple[str, int]:
+    """``"taubin:10"`` -> ``("taubin", 10)``; a bare method name means 10 iterations."""
+    from ..errors import ScanmeshError
+
+    method, _, count = text.partition(":")
+    if method not in SMOOTH_METHODS or (count and not count.isdigit()):
+        raise ScanmeshError(f"--smooth {text!r} is not METHOD:N", hint=f"use e.g. taubin:10 (methods: {', '.join(SMOOTH_METHODS)})")
+    return method, int(count) if count else 10
+
+
+def conf_poses(conf_path: str, inputs: list[str]) -> list:
+    """The 4x4 pose of each input file, looked up in ``conf_path`` by the file's name."""
+    from pathlib import Path
+
+    from ..errors import InvalidDataError
+    from ..io.conf import read_conf
+
+    scans = read_conf(conf_path).scans
+    poses = []
+    for name in inputs:
+        key = Path(name).name
+        if key not in scans:
+            listed = ", ".join(list(scans)[:6]) + (" ..." if len(scans) > 6 else "")
+            raise InvalidDataError(f"{key} has no pose in the conf (it lists {listed})", path=conf_path, hint="give the scans the conf names, or another --conf")
+        poses.append(scans[key])
+    return poses
+
+
+def run(args) -> int:
+    import time
+
+    from ..geometry import Mesh
+    from ..io import write
+    from ..reconstruction import reconstruct
+    from .common import check_output, read_input, summary
+
+    check_output(args.output, args.inputs)
+    smoothing = parse_smooth(args.smooth) if args.smooth else None
+    poses = conf_poses(args.conf, args.inputs) if args.conf else None
+    clouds = [read_input(args, name) for name in args.inputs]
+    clouds = [c.to_cloud() if isinstance(c, Mesh) else c for c in clouds]
+    start = time.perf_counter()
+    notes = []
+    if len(clouds) == 1 and poses is None:
+        cloud = clouds[0]
+    else:
+        if poses is None:
+            from ..alignment.multiview import align_scans
+
+            if not args.quiet:
+                print(f"aligning {len(clouds)} scans (no --conf given) ...", flush=True)
+            aligned = align_scans(clouds, quiet=args.quiet)
+            poses = list(aligned.poses)
+            notes.append(f"aligned {len(clouds)} scans (reference {args.inputs[0]})")
+        from ..reconstruction.merge import merge_scans
+
+        cloud = merge_scans(clouds, poses)
+        notes.append(f"merged {sum(len(c.points) for c in clouds):,} points into {len(cloud.points):,}")
+    method = args.method
+    if method == "auto" and len(clouds) > 1:
+        method = "surface"
+    mesh = reconstruct(cloud, method=method, quiet=args.quiet)
+    if smoothing:
+        from ..smoothing import smooth
+
+        mesh = smooth(mesh, method=smoothing[0], iterations=smoothing[1])
+        notes.append(f"smoothed ({smoothing[0]}, {smoothing[1]} iterations)")
+    seconds = time.perf_counter() - start
+    write(args.output, mesh)
+    from ..metrics import quality
+
+    q = quality(mesh)
+    opened = f"{q.boundary_loops} open boundary loops ({q.boundary_edges:,} edges)" if q.boundary_loops else "closed"
+    lines = [
+        f"{', '.join(args.inputs) if len(args.inputs) <= 3 else f'{len(args.inputs)} inputs'} -> {args.output}: "
+        f"{len(mesh.vertices):,} vertices, {len(mesh.faces):,} faces ({mesh.metadata.get('method', method)}), "
+        f"{opened}, {q.nonmanifold_edges} non-manifold edges, {seconds:.2f} s"
+    ]
+    lines += [f"  {note}" for note in notes]
+    summary(args, "\n".join(lines))
+    return 0

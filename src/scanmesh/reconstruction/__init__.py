@@ -1,0 +1,43 @@
+"""Surface reconstruction: scan points in, a triangle mesh out.
+
+``reconstruct(cloud, method=...)`` picks one of two pipelines:
+
+- ``"range"`` — one range scan (2.5-D): project on the view plane, Delaunay-triangulate,
+  lift, carve what is not surface (:mod:`.range_scan`);
+- ``"surface"`` — points all around an object: oriented normals, localized tangent-plane
+  Delaunay, manifold repair, hole filling (:mod:`.surface`);
+- ``"auto"`` — ``"range"`` when the cloud is organized (a range grid) or carries a single
+  viewpoint, else ``"surface"``.
+"""
+
+from __future__ import annotations
+
+METHODS = ("auto", "range", "surface")
+
+
+def reconstruct(cloud, *, method: str = "auto", quiet: bool = False, **options):
+    """A :class:`~scanmesh.geometry.Mesh` reconstructed from ``cloud``.
+
+    ``cloud`` is a PointCloud, a Mesh (its vertices are used) or an ``(n, 3)`` array.
+    ``options`` go to the chosen pipeline (see ``reconstruct_range`` and
+    ``reconstruct_surface``); the result's ``metadata["method"]`` names the one used.
+    """
+    from ..geometry import Mesh, PointCloud, as_points
+
+    if method not in METHODS:
+        raise ValueError(f"method must be one of {METHODS}, got {method!r}")
+    if isinstance(cloud, Mesh):
+        cloud = cloud.to_cloud()
+    elif not isinstance(cloud, PointCloud):
+        cloud = PointCloud(as_points(cloud))
+    if method == "auto":
+        method = "range" if cloud.grid is not None or cloud.viewpoint is not None else "surface"
+    if method == "range":
+        from .range_scan import reconstruct_range
+
+        mesh = reconstruct_range(cloud, quiet=quiet, **options)
+    else:
+        from .surface import reconstruct_surface
+
+        mesh = reconstruct_surface(cloud, quiet=quiet, **options)
+    return mesh.with_(metadata={**mesh.metadata, "method": method})

@@ -1,0 +1,224 @@
+"""Closed-object reconstruction: the exact Delaunay ring kernel and ``reconstruct_surface``."""
+
+from __future__ import annotations
+
+from fractions import Fraction
+from itertools import combinations, pairwise
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+from strategies import hard_point_sets
+
+from scanmesh import delaunay, mesh_topology
+from scanmesh.errors import DegenerateInputError
+from scanmesh.geometry import Mesh, PointCloud
+from scanmesh.predicates import incircle, orient2d
+from scanmesh.reconstruction.surface import reconstruct_surface
+from scanmesh.reconstruction.tangent_delaunay import delaunay_rings
+from scanmesh.synthetic import Blob, Sphere, Torus
+
+
+def _ring_of_origin(q2):
+    """Ring of the origin among the 2-D points ``q2`` (all in the plane z = 0, normals +z)."""
+    pts = np.vstack([[0.0, 0.0, 0.0], np.c_[q2, np.zeros(len(q2))]])
+    normals = np.tile([0.0, 0.0, 1.0], (len(pts), 1))
+    nbr = np.arange(len(pts), dtype=np.int64)[None, :]
+    rings = delaunay_rings(pts, normals, np.array([0]), nbr)
+    ids = rings.members[0, : rings.length[0]]
+    return pts[ids, :2], bool(rings.closed[0])
+
+
+def _inverted(q):
+    x, y = Fraction(float(q[0])), Fraction(float(q[1]))
+    r = x * x + y * y
+    return x / r, y / r
+
+
+def _neighbour_kind(qs):
+    """For each distinct nonzero point (tuples), 'strict', 'weak' or None: whether an empty
+    circle through the origin and it exists with every other point strictly outside
+    (strict), or outside or on it (weak). Exact, through inversion about the origin."""
+    inv = {q: _inverted(q) for q in qs}
+    out = {}
+    for q in qs:
+        a = inv[q]
+        d = [(b[0] - a[0], b[1] - a[1]) for r, b in inv.items() if r != q]
+        rays = [a] + [s for dx, dy in d for s in ((-dy, dx), (dy, -dx))]
+        closed = [w for w in rays if w[0] * a[0] + w[1] * a[1] >= 0 and all(w[0] * x + w[1] * y <= 0 for x, y in d)]
+        cands = closed + [(u[0] + v[0], u[1] + v[1]) for u, v in combinations(closed, 2)]
+        kind = None
+        for w in cands:
+            if w[0] * a[0] + w[1] * a[1] <= 0:
+                continue
+            side = [w[0] * x + w[1] * y for x, y in d]
+            if all(s < 0 for s in side):
+                kind = "strict"
+                break
+            if all(s <= 0 for s in side):
+                kind = "weak"
+        out[q] = kind
+    return out
+
+
+def _check_ring(q2):
+    ring, closed = _ring_of_origin(q2)
+    qs = sorted({(float(x), float(y)) for x, y in q2 if (x, y) != (0.0, 0.0)})
+    if not qs:
+        assert len(ring) == 0
+        return
+    kind = _neighbour_kind(qs)
+    got = [tuple(map(float, r)) for r in ring]
+    assert len(set(got)) == len(got)
+    assert {q for q in qs if kind[q] == "strict"} <= set(got) <= {q for q in qs if kind[q]}
+    # consecutive members make empty triangles with the origin, turning counter-clockwise
+    pairs = list(pairwise(got + got[:1] if closed else got))
+    for a, c in pairs:
+        assert orient2d((0.0, 0.0), a, c) > 0
+        assert all(incircle((0.0, 0.0), a, c, q) <= 0 for q in qs)
+    return got, closed
+
+
+@settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(hard_point_sets(min_size=3, max_size=12), st.integers(0, 10**6))
+def test_ring_is_the_delaunay_neighbourhood(pts, pick):
+    centre = pts[pick % len(pts)]
+    _check_ring(pts - centre)
+
+
+@settings(max_examples=15, deadline=None)
+@given(st.integers(4, 20), st.integers(0, 2**32 - 1))
+def test_ring_matches_full_delaunay_in_general_position(m, seed):
+    rng = np.random.default_rng(seed)
+    q2 = rng.normal(size=(m, 2))
+    got, closed = _check_ring(q2)
+    tri = delaunay(np.vstack([[0.0, 0.0], q2]))
+    indptr, idx = tri.vertex_neighbors
+    want = {tuple(map(float, q2[j - 1])) for j in idx[indptr[0] : indptr[1]]}
+    assert set(got) == want
+    assert closed == (0 not in set(tri.hull.tolist()))
+
+
+def test_grid_ring_breaks_ties_consistently():
+    x, y = np.meshgrid(np.arange(-2.0, 3.0), np.arange(-2.0, 3.0))
+    q2 = np.c_[x.ravel(), y.ravel()]
+    got, closed = _check_ring(q2)
+    assert closed and 4 <= len(got) <= 8
+
+
+# ------------------------------------------------------------------ reconstruct_surface
+
+def _signed_volume(mesh):
+    v, f = mesh.vertices, mesh.faces.astype(np.int64)
+    return float(np.einsum("ij,ij->i", v[f[:, 0]], np.cross(v[f[:, 1]], v[f[:, 2]])).sum() / 6.0)
+
+
+def _assert_closed_oriented(mesh, chi):
+    f, n = mesh.faces, len(mesh.vertices)
+    assert len(mesh_topology.boundary_edges(f)) == 0
+    assert len(mesh_topology.nonmanifold_edges(f)) == 0
+    assert len(mesh_topology.nonmanifold_vertices(f, n)) == 0
+    assert mesh_topology.is_consistently_oriented(f)
+    assert mesh_topology.euler_characteristic(f, n) == chi
+    assert len(np.unique(f)) == n  # every vertex used
+
+
+@pytest.mark.parametrize(
+    "shape, chi, volume",
+    [(Sphere(), 2, 4 / 3 * np.pi), (Torus(), 0, 2 * np.pi**2 * 1.0 * 0.35**2), (Blob(), 2, None)],
+    ids=["sphere", "torus", "blob"],
+)
+def test_closed_shapes_give_closed_outward_manifolds(shape, chi, volume):
+    pts, _ = shape.sample_surface(8000, seed=11)
+    mesh = reconstruct_surface(pts, quiet=True)
+    _assert_closed_oriented(mesh, chi)
+    vol = _signed_volume(mesh)
+    assert vol > 0
+    if volume is not None:
+        assert abs(vol - volume) < 0.02 * volume
+    assert mesh.metadata["faces_3_votes"] > 0.98 * len(mesh.faces)
+    assert np.array_equal(mesh.vertices, pts)
+    # normals point outward: agree with the analytic ones
+    assert (np.einsum("ij,ij->i", mesh.normals, shape.normals_at(pts)) > 0).all()
+
+
+def test_given_normals_are_used_and_scrambled_ones_reoriented():
+    pts, normals = Sphere().sample_surface(4000, seed=2)
+    mesh = reconstruct_surface(PointCloud(pts, normals=normals), quiet=True)
+    assert mesh.metadata["normals"] == "given"
+    _assert_closed_oriented(mesh, 2)
+    signs = np.where(np.random.default_rng(0).random(len(pts)) < 0.5, -1.0, 1.0)
+    mesh = reconstruct_surface(PointCloud(pts, normals=normals * signs[:, None]), quiet=True)
+    assert mesh.metadata["normals"].startswith("given, re-oriented")
+    _assert_closed_oriented(mesh, 2)
+    assert _signed_volume(mesh) > 0
+
+
+def test_scan_viewpoints_orient_the_normals():
+    pts, truth = Sphere().sample_surface(4000, seed=6)
+    axis = np.argmax(np.abs(pts), axis=1)
+    scan = 2 * axis + (pts[np.arange(len(pts)), axis] < 0)
+    poses = np.tile(np.eye(4), (6, 1, 1))
+    for s in range(6):
+        poses[s, s // 2, 3] = -3.0 if s % 2 else 3.0
+    cloud = PointCloud(pts, attributes={"scan": scan}, metadata={"viewpoints": poses})
+    mesh = reconstruct_surface(cloud, quiet=True)
+    assert mesh.metadata["normals"] == "estimated, towards the scanners"
+    assert (np.einsum("ij,ij->i", mesh.normals, truth) > 0).all()
+    _assert_closed_oriented(mesh, 2)
+
+
+def test_merged_scans_viewpoints_as_positions_orient_the_normals():
+    # regression: merge_scans writes one [x, y, z] per scan, not a 4x4 pose
+    pts, truth = Sphere().sample_surface(4000, seed=6)
+    axis = np.argmax(np.abs(pts), axis=1)
+    scan = 2 * axis + (pts[np.arange(len(pts)), axis] < 0)
+    centres = np.zeros((6, 3))
+    for s in range(6):
+        centres[s, s // 2] = -3.0 if s % 2 else 3.0
+    cloud = PointCloud(pts, attributes={"scan": scan}, metadata={"viewpoints": centres.tolist()})
+    mesh = reconstruct_surface(cloud, quiet=True)
+    assert mesh.metadata["normals"] == "estimated, towards the scanners"
+    assert (np.einsum("ij,ij->i", mesh.normals, truth) > 0).all()
+    with pytest.raises(InvalidDataError, match="viewpoints"):
+        reconstruct_surface(PointCloud(pts, attributes={"scan": scan}, metadata={"viewpoints": np.zeros((6, 2))}), quiet=True)
+
+
+def test_duplicates_are_kept_unreferenced_and_input_untouched():
+    pts, _ = Sphere().sample_surface(3000, seed=4)
+    both = np.concatenate([pts, pts[:50]])
+    both.flags.writeable = False
+    mesh = reconstruct_surface(both, quiet=True)
+    assert mesh.metadata["duplicates"] == 50
+    assert mesh.faces.max() < 3000 and len(np.unique(mesh.faces)) == 3000
+    assert np.array_equal(mesh.vertices, both)
+
+
+def test_bad_input():
+    with pytest.raises(DegenerateInputError, match="at least 4 distinct points"):
+        reconstruct_surface(np.zeros((10, 3)))
+    with pytest.raises(ValueError, match="shape"):
+        reconstruct_surface(np.zeros((10, 2)))
+
+
+def test_bunny_meets_the_goals_with_measured_margins(shared_data):
+    """bun_zipper's used vertices: figures measured 2026-12-14 (faces +0.3%, 0 non-manifold,
+    boundary well under the reference's 223, 98.5% of Delaunay-recoverable faces exact)."""
+    from scanmesh import read
+    from scanmesh.metrics import delaunay_recoverable_faces, recovered_faces
+
+    ref = read(shared_data / "bunny" / "reconstruction" / "bun_zipper.ply")
+    used = np.unique(ref.faces)
+    remap = np.full(len(ref.vertices), -1)
+    remap[used] = np.arange(len(used))
+    ref = Mesh(ref.vertices[used], remap[ref.faces])
+    mesh = reconstruct_surface(ref.vertices, quiet=True)
+    f, n = mesh.faces, len(mesh.vertices)
+    assert len(mesh_topology.nonmanifold_edges(f)) == 0
+    assert len(mesh_topology.nonmanifold_vertices(f, n)) == 0
+    assert mesh_topology.is_consistently_oriented(f)
+    assert len(mesh_topology.boundary_edges(f)) <= 1.2 * len(mesh_topology.boundary_edges(ref.faces))
+    assert abs(len(f) / len(ref.faces) - 1) < 0.01
+    recoverable = delaunay_recoverable_faces(ref)
+    assert recovered_faces(mesh, ref)[recoverable].mean() >= 0.98
