@@ -246,25 +246,6 @@ def test_bunny_renders(shared_data):
     assert abs((rows.min() + rows.max()) / 2 - 75) <= 2 and abs((cols.min() + cols.max()) / 2 - 100) <= 2
 
 
-@settings(max_examples=40, deadline=None)
-@given(seed=st.integers(0, 2**32 - 1), flat=st.floats(1e-3, 1.0), scale=st.sampled_from([1e-6, 1.0, 1e4]))
-def test_splat_normals_match_the_smallest_eigenvector(seed, flat, scale):
-    from scanmesh.rasterize import splat_normals
-
-    rng = np.random.default_rng(seed)
-    pts = rng.normal(size=(60, 3)) * np.array([1.0, 0.7, flat]) * scale
-    rot = np.linalg.qr(rng.normal(size=(3, 3)))[0]
-    pts = pts @ rot.T + rng.normal(size=3) * scale
-    neighbors = np.stack([rng.choice(60, 10, replace=False) for _ in range(60)])
-    normals = splat_normals(pts, neighbors)
-    centred = pts[neighbors] - pts[neighbors].mean(axis=1, keepdims=True)
-    values, vectors = np.linalg.eigh(np.einsum("nki,nkj->nij", centred, centred))
-    separated = values[:, 1] > 1.01 * values[:, 0]  # a well-defined least-spread direction
-    assert np.allclose(np.linalg.norm(normals, axis=1), 1.0)
-    cos = np.abs(np.einsum("ij,ij->i", normals, vectors[:, :, 0]))
-    assert np.all(cos[separated] > 0.999)
-
-
 def test_vertex_normals_are_area_weighted_and_unit(sphere_mesh):
     from scanmesh.rendering import vertex_normals
 

@@ -132,9 +132,11 @@ def _propagate_signs(normals, edges, labels):
 
 
 def pca_normals(points: np.ndarray, nbr: np.ndarray) -> np.ndarray:
-    """:func:`estimate_normals` given the neighbour table ``nbr (n, k) int64`` (row ``i``: the
-    points whose covariance gives normal ``i``, usually ``i`` itself and its ``k - 1`` nearest)."""
-    out = np.empty((len(points), 3))
+    """Unit normals ``(len(nbr), 3)``, unoriented, given the neighbour table ``nbr (r, k) int64``
+    into ``points (n, 3)``: row ``i`` lists the points whose covariance gives normal ``i`` (for
+    :func:`estimate_normals`, point ``i`` itself and its ``k - 1`` nearest; any subset of rows
+    gives the normals of those points only)."""
+    out = np.empty((len(nbr), 3))
     _pca_kernel(points, nbr, out)
     return out
 

@@ -210,10 +210,10 @@ def local_frames(points: np.ndarray, *, k: int = 10) -> tuple[np.ndarray, np.nda
     if len(good) < 5:
         normals[ok], spacing[ok] = (0.0, 0.0, 1.0), 0.0
         return normals, spacing
-    from .rasterize import splat_normals
+    from .normals import pca_normals
 
     dist, idx = cKDTree(good).query(good, k=min(k, len(good)))
-    normals[ok] = splat_normals(good, idx.astype(np.int64))
+    normals[ok] = pca_normals(good, idx.astype(np.int64))
     spacing[ok] = dist[:, 4]
     return normals, spacing
 

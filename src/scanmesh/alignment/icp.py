@@ -20,7 +20,7 @@ from scipy.spatial import cKDTree
 
 from ..errors import DegenerateInputError
 from ..geometry import Mesh, PointCloud, check_finite, real_points
-from ..normals import _pca_kernel  # the PCA of estimate_normals, for a subset of points
+from ..normals import pca_normals
 from ..transforms import is_rotation
 from .result import Alignment
 from .voxel import voxel_down_sample
@@ -323,9 +323,7 @@ class _Level:
         if len(missing):
             # the full cloud's normals cost ~100 ms at 40k points; ICP touches a fraction of them
             _, nbr = self.tree.query(self.target[missing], k=min(16, len(self.target)), workers=query_workers(len(missing)))
-            fresh = np.empty((len(missing), 3))
-            _pca_kernel(self.target, np.ascontiguousarray(nbr, dtype=np.int64), fresh)
-            self._normals[missing] = fresh
+            self._normals[missing] = pca_normals(self.target, np.ascontiguousarray(nbr, dtype=np.int64))
             self._known[missing] = True
         return self._normals[j]
 
