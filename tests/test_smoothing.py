@@ -50,6 +50,67 @@ def _boundary_vertices(faces):
     return np.unique(boundary_edges(faces))
 
 
+def _scipy_steps(V, F, factors, *, fixed_boundary=True, cotangent=False):
+    """The oracle: the steps with the operator as a scipy CSR matrix built from the faces.
+
+    Rows hold their columns in ascending order, the order the kernel sums them in, so the
+    uniform steps agree to the bit (``1.0 * x`` is exact); cotangent weights come from their
+    own formula here, so they agree to rounding only.
+    """
+    import scipy.sparse as sp
+
+    n = len(V)
+    u, v = F.ravel(), np.roll(F, -1, axis=1).ravel()  # the half-edges a->b, b->c, c->a
+    edges, counts = np.unique(np.sort(np.column_stack([u, v]), axis=1), axis=0, return_counts=True)
+    if cotangent:  # the corner opposite each half-edge, (cot) / 2 per face on both directions
+        w = np.roll(F, 1, axis=1).ravel()
+        a, b = V[u] - V[w], V[v] - V[w]
+        cot = np.einsum("ij,ij->i", a, b) / np.linalg.norm(np.cross(a, b), axis=1) / 2.0
+        A = sp.coo_matrix((np.r_[cot, cot], (np.r_[u, v], np.r_[v, u])), shape=(n, n)).tocsr()
+        A.data = np.maximum(A.data, 0.0)
+    else:
+        A = sp.coo_matrix((np.ones(2 * len(u)), (np.r_[u, v], np.r_[v, u])), shape=(n, n)).tocsr()
+    A.sum_duplicates()
+    A.sort_indices()
+    degree = np.diff(A.indptr)
+    if cotangent:
+        row_sum = np.asarray(A.sum(axis=1)).ravel()
+        rows = np.repeat(np.arange(n), degree)
+        A.data = np.where(row_sum[rows] > 0, A.data / np.where(row_sum > 0, row_sum, 1.0)[rows], 1.0 / degree[rows])
+        scale = np.ones(n)
+    else:
+        A.data[:] = 1.0
+        scale = 1.0 / np.maximum(degree, 1)
+    movable = degree > 0
+    if fixed_boundary:
+        movable[edges[counts == 1].ravel()] = False
+    X = np.array(V, dtype=np.float64)
+    for f in factors:
+        avg = (A @ X) * scale[:, None]
+        X[movable] = X[movable] + f * (avg[movable] - X[movable])
+    return X
+
+
+@pytest.mark.parametrize("fixed_boundary", [True, False])
+@pytest.mark.parametrize("method", METHODS)
+def test_steps_match_a_scipy_sparse_oracle(method, fixed_boundary):
+    P, F = holed_square(1.0, (0.0, 0.0), 0.4, 10)
+    V = np.column_stack([P, 0.05 * np.random.default_rng(4).standard_normal(len(P))])
+    V = np.vstack([V, [[3.0, 3.0, 3.0]]])  # a vertex in no face
+    out = smooth(Mesh(V, F), method=method, iterations=6, lam=0.6, mu=-0.65, fixed_boundary=fixed_boundary).vertices
+    factors = [0.6, -0.65] * 6 if method == "taubin" else [0.6] * 6
+    ref = _scipy_steps(V, F, factors, fixed_boundary=fixed_boundary, cotangent=method == "cotangent")
+    tolerance = 1e-13 if method == "cotangent" else 1e-15
+    assert np.abs(out - ref).max() <= tolerance * np.abs(V).max()
+
+
+def test_bunny_taubin_matches_the_scipy_sparse_oracle(shared_data):
+    bunny = scanmesh.read(shared_data / "bunny" / "reconstruction" / "bun_zipper.ply")
+    out = smooth(bunny, iterations=100).vertices
+    ref = _scipy_steps(bunny.vertices, np.asarray(bunny.faces), [0.5, -0.5] * 100)
+    assert np.abs(out - ref).max() <= 1e-15 * np.abs(bunny.vertices).max()
+
+
 @pytest.mark.parametrize("method", METHODS)
 def test_a_tilted_plane_stays_a_plane(method):
     P, F = holed_square(1.0, (0.2, 0.1), 0.3, 12)

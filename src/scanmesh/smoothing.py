@@ -79,8 +79,9 @@ def smooth(
     n = len(vertices)
     check_finite(vertices, "smooth")
     table = edge_faces(faces, n)
-    # unsigned indices: numba then skips the negative-index wrap-around test (measured ~30% faster)
-    index = np.uint32 if n < 2**32 else np.uint64
+    # unsigned indices, 32-bit where they fit: numba then skips the negative-index wrap-around
+    # test (measured ~30% faster than int64), and a uint32 indptr ~10% faster than uint64
+    index = np.uint32 if max(n, 2 * len(table.edges)) < 2**32 else np.uint64
     indptr, indices, edge_id = csr_from_edges(n, table.edges[:, 0].astype(index), table.edges[:, 1].astype(index))
     degree = np.diff(indptr)
     inv_degree = 1.0 / np.maximum(degree, 1)
@@ -101,9 +102,7 @@ def smooth(
     else:
         factors = np.full(int(iterations), float(lam))
 
-    out = _smooth_steps(
-        vertices, indptr.astype(np.uint64), indices, weights, inv_degree, np.flatnonzero(movable).astype(index), factors
-    )
+    out = _smooth_steps(vertices, indptr.astype(index), indices, weights, inv_degree, movable, factors)
 
     info: dict[str, object] = {
         "method": method,
@@ -134,13 +133,19 @@ def _cotangent_weights(vertices: np.ndarray, faces: np.ndarray, table, edge_id: 
     return np.where(row_sum > 0.0, w / np.where(row_sum > 0.0, row_sum, 1.0), uniform)
 
 
+# serial: a prange version (one parallel region per step, bitwise the same) measured 1.3x
+# faster on 2 cores with one idle, but 15-25x slower with them oversubscribed (load 4-6):
+# every step ends at a barrier that waits for a descheduled thread. Walking all rows with a
+# bool mask measured ~15% faster than an index list of the movable rows.
 @njit(cache=True)
 def _step(src, dst, indptr, indices, weights, inv_degree, movable, f):
-    """One step ``dst_i = src_i + f (avg_i - src_i)`` for the ``movable`` vertices; ``avg_i`` is
-    the ``weights``-weighted neighbour average, or the plain one when ``weights`` is empty."""
+    """One step ``dst_i = src_i + f (avg_i - src_i)`` for the vertices where ``movable (n,) bool``
+    is set; ``avg_i`` is the ``weights``-weighted neighbour average, or the plain one when
+    ``weights`` is empty."""
     uniform = len(weights) == 0
-    for m in range(len(movable)):
-        i = movable[m]
+    for i in range(len(movable)):
+        if not movable[i]:
+            continue
         sx = 0.0
         sy = 0.0
         sz = 0.0
