@@ -52,7 +52,7 @@ _EXPORTS = {
     "Alignment": "scanmesh.alignment.result:Alignment",
     "align": "scanmesh.alignment.icp:align",
     "register_global": "scanmesh.alignment.global_registration:register_global",
-    "align_scans": "scanmesh.alignment.multiview:align_scans",
+    "align_scans": "scanmesh.alignment:align_scans",
 }
 
 __all__ = sorted(_EXPORTS)

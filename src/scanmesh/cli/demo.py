@@ -21,7 +21,7 @@ def run(args) -> int:
 
     import numpy as np
 
-    from ..alignment.multiview import align_scans
+    from ..alignment import align_scans
     from ..errors import ScanmeshError
     from ..io import write
     from ..metrics import compare, quality

@@ -73,7 +73,7 @@ def run(args) -> int:
         cloud = clouds[0]
     else:
         if poses is None:
-            from ..alignment.multiview import align_scans
+            from ..alignment import align_scans
 
             if not args.quiet:
                 print(f"aligning {len(clouds)} scans (no --conf given) ...", flush=True)

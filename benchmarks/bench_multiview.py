@@ -1,0 +1,211 @@
+"""Multi-view alignment of the ten Stanford bunny scans from no poses: scanmesh against Open3D.
+
+Run: ``./dev bench`` or ``./dev python -m benchmarks.bench_multiview [--repeats 5]``.
+
+Both pipelines start from no poses at all and are judged against ``bun.conf`` (poses
+relative to bun000; rotation in degrees, translation in mm) and by how tightly the
+aligned scans fit: the mean nearest-neighbour distance between overlapping scans, both
+ways (matches within 2 mm), next to the same figure for the ``bun.conf`` poses.
+
+- scanmesh: :func:`scanmesh.alignment.multiview.align_scans` with its defaults (every
+  pair by FPFH + RANSAC + ICP, pose graph, two coarse-to-fine re-linearizations); its
+  per-stage times are printed too.
+- Open3D's multiway pipeline (the "multiway registration" tutorial, given FPFH global
+  registration since there are no poses): 5 mm voxels + FPFH per scan, RANSAC on every
+  pair, point-to-plane ICP at 1 mm voxels (4 mm then 1 mm correspondence distance), pairs
+  kept with fitness >= 0.2 and point-to-plane RMSE <= 1 mm at 4 mm (scanmesh's test), a pose graph of
+  them (all edges "uncertain", line-process pruning 0.25) solved by Open3D's
+  Levenberg–Marquardt with node 0 fixed.
+
+The two run interleaved in one process, median of ``--repeats``; the first scanmesh call
+(numba compile or cache load) is timed apart on a small synthetic problem.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import time
+from pathlib import Path
+
+import numpy as np
+
+DATA = Path(os.environ.get("SCANMESH_SHARED_DATA", Path(__file__).resolve().parents[1].parent / "shared" / "data"))
+
+
+def _load():
+    import scanmesh
+
+    folder = DATA / "bunny" / "scans"
+    conf = scanmesh.read_conf(folder / "bun.conf")
+    names = list(conf.scans)
+    return names, [scanmesh.read(folder / n) for n in names], np.array([conf.scans[n] for n in names])
+
+
+def _errors(poses, truth):
+    from scanmesh.transforms import invert_rigid, rotation_angle_deg
+
+    base = invert_rigid(truth[0])
+    rows = []
+    for X, T in zip(poses, truth):
+        D = invert_rigid(base @ T) @ X
+        rows.append((rotation_angle_deg(D), 1000.0 * float(np.linalg.norm(D[:3, 3]))))
+    return np.array(rows)
+
+
+def _ours(scans):
+    from scanmesh.alignment.multiview import align_scans
+
+    result = align_scans(scans, quiet=True)
+    return result.poses, dict(result.stage_seconds)
+
+
+def _open3d(scans):
+    import open3d as o3d
+    from scipy.sparse.csgraph import breadth_first_order, minimum_spanning_tree
+
+    reg = o3d.pipelines.registration
+    coarse_voxel, fine_voxel, coarse, fine = 0.005, 0.001, 0.004, 0.001
+    down, feats, fine_pcs = [], [], []
+    for s in scans:
+        pc = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(np.array(s.points)))
+        d = pc.voxel_down_sample(coarse_voxel)
+        d.estimate_normals(o3d.geometry.KDTreeSearchParamHybrid(radius=2 * coarse_voxel, max_nn=30))
+        feats.append(reg.compute_fpfh_feature(d, o3d.geometry.KDTreeSearchParamHybrid(radius=5 * coarse_voxel, max_nn=100)))
+        down.append(d)
+        f = pc.voxel_down_sample(fine_voxel)
+        f.estimate_normals(o3d.geometry.KDTreeSearchParamKNN(16))
+        fine_pcs.append(f)
+    n = len(scans)
+    edges = []
+    for i in range(n):
+        for j in range(i + 1, n):
+            r = reg.registration_ransac_based_on_feature_matching(
+                down[i], down[j], feats[i], feats[j], True, 1.5 * coarse_voxel,
+                reg.TransformationEstimationPointToPoint(False), 3,
+                [reg.CorrespondenceCheckerBasedOnEdgeLength(0.9), reg.CorrespondenceCheckerBasedOnDistance(1.5 * coarse_voxel)],
+                reg.RANSACConvergenceCriteria(100000, 0.999),
+            )
+            T = r.transformation
+            for dist in (coarse, fine):
+                T = reg.registration_icp(fine_pcs[i], fine_pcs[j], dist, T, reg.TransformationEstimationPointToPlane()).transformation
+            check = reg.evaluate_registration(fine_pcs[i], fine_pcs[j], coarse, T)
+            corr = np.asarray(check.correspondence_set)
+            if check.fitness < 0.2 or len(corr) < 6:
+                continue
+            src = np.asarray(fine_pcs[i].points)[corr[:, 0]] @ np.asarray(T)[:3, :3].T + np.asarray(T)[:3, 3]
+            tgt = np.asarray(fine_pcs[j].points)[corr[:, 1]]
+            normals = np.asarray(fine_pcs[j].normals)[corr[:, 1]]
+            if np.sqrt(np.mean(np.einsum("ij,ij->i", src - tgt, normals) ** 2)) > 0.25 * coarse:
+                continue  # the same point-to-plane RMSE test as scanmesh's
+            info = reg.get_information_matrix_from_point_clouds(fine_pcs[i], fine_pcs[j], fine, T)
+            edges.append((i, j, np.asarray(T), info, check.fitness))
+    # initial node poses: chain the pairs along the spanning tree of the best overlaps
+    from scipy.sparse import coo_matrix
+
+    w = coo_matrix(([-e[4] for e in edges], ([e[0] for e in edges], [e[1] for e in edges])), shape=(n, n))
+    tree = minimum_spanning_tree(w)
+    tree = (tree + tree.T).tocsr()
+    order, parent = breadth_first_order(tree, 0, directed=False)
+    rel = {(e[0], e[1]): e[2] for e in edges}
+    if len(order) < n:
+        return None, {}  # some scan is linked to no other by a kept pair
+    poses = np.zeros((n, 4, 4))
+    poses[0] = np.eye(4)
+    for k in order[1:]:
+        p = parent[k]
+        poses[k] = poses[p] @ (np.linalg.inv(rel[(p, k)]) if (p, k) in rel else rel[(k, p)])
+    graph = reg.PoseGraph()
+    for k in range(n):
+        graph.nodes.append(reg.PoseGraphNode(poses[k]))
+    for i, j, T, info, _ in edges:
+        graph.edges.append(reg.PoseGraphEdge(i, j, T, info, uncertain=True))
+    option = reg.GlobalOptimizationOption(max_correspondence_distance=fine, edge_prune_threshold=0.25, reference_node=0)
+    o3d.utility.set_verbosity_level(o3d.utility.VerbosityLevel.Error)
+    reg.global_optimization(graph, reg.GlobalOptimizationLevenbergMarquardt(), reg.GlobalOptimizationConvergenceCriteria(), option)
+    # Open3D's node pose maps the node's frame to the world frame, like ours
+    return np.array([np.asarray(node.pose) for node in graph.nodes]), {}
+
+
+def _have_open3d():
+    try:
+        import open3d  # noqa: F401
+    except ImportError:
+        return False
+    return True
+
+
+def _warm_up() -> float:
+    from scanmesh import synthetic
+    from scanmesh.alignment.multiview import align_scans
+
+    scans = synthetic.scan_around(synthetic.Blob(), 3, resolution=(60, 60), noise=1e-3, seed=0)
+    t = time.perf_counter()
+    align_scans([s.cloud for s in scans], quiet=True)
+    return time.perf_counter() - t
+
+
+def versions() -> str:
+    import numba
+    import scipy
+
+    text = f"numpy {np.__version__}, scipy {scipy.__version__}, numba {numba.__version__}"
+    if _have_open3d():
+        import open3d
+
+        text += f", open3d {open3d.__version__}"
+    return text
+
+
+def main(argv=None):
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--repeats", type=int, default=5)
+    args = parser.parse_args(argv)
+    if not (DATA / "bunny" / "scans" / "bun.conf").is_file():
+        print(f"bunny scans not found under {DATA}; skipped")
+        return 0
+    from scanmesh.alignment.multiview import overlap_distance
+
+    load = os.getloadavg()[0]
+    print(f"# Multi-view alignment, 10 bunny scans from no poses, median of {args.repeats}, {time.strftime('%Y-%m-%d')}, "
+          f"{os.cpu_count()} CPUs, load {load:.1f}; {versions()}\n")
+    print(f"first scanmesh call (numba compile / cache load, 3 small synthetic scans): {_warm_up():.2f} s\n")
+    names, scans, truth = _load()
+    tools = {"scanmesh": _ours}
+    if _have_open3d():
+        tools["Open3D multiway"] = _open3d
+    times = {k: [] for k in tools}
+    stages: list[dict] = []
+    last = {}
+    for _ in range(args.repeats):
+        for name, fn in tools.items():
+            t = time.perf_counter()
+            poses, stage = fn(scans)
+            times[name].append(time.perf_counter() - t)
+            last[name] = poses
+            if stage:
+                stages.append(stage)
+    conf_fit, _ = overlap_distance(scans, truth, threshold=0.002)
+    best = min(float(np.median(v)) for v in times.values())
+    print("| pipeline | time (median) | vs fastest | max rot err | max trans err | mean rot err | mean trans err | overlap NN distance |")
+    print("|---|---:|---:|---:|---:|---:|---:|---:|")
+    for name, poses in last.items():
+        if poses is None:
+            print(f"| {name} | {float(np.median(times[name])):.2f} s | | failed: a scan was linked to no other | | | | |")
+            continue
+        err = _errors(poses, truth)
+        fit, _ = overlap_distance(scans, poses, threshold=0.002)
+        med = float(np.median(times[name]))
+        print(f"| {name} | {med:.2f} s | {med / best:.2f}x | {err[:, 0].max():.3f} deg | {err[:, 1].max():.3f} mm | "
+              f"{err[:, 0].mean():.3f} deg | {err[:, 1].mean():.3f} mm | {1000 * fit:.4f} mm |")
+    print(f"| bun.conf | | | | | | | {1000 * conf_fit:.4f} mm |\n")
+    if stages:
+        keys = list(stages[0])
+        print("scanmesh stages (median s): " + ", ".join(f"{k} {np.median([s.get(k, 0.0) for s in stages]):.2f}" for k in keys))
+    err = _errors(last["scanmesh"], truth)
+    print("scanmesh per scan (deg, mm): " + ", ".join(f"{n} {e[0]:.3f}/{e[1]:.3f}" for n, e in zip(names, err)))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

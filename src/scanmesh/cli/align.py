@@ -1,0 +1,125 @@
+"""``scanmesh align SCAN... -o poses.conf``: bring overlapping scans into one frame.
+
+Runs :func:`scanmesh.align_scans` (global registration of every pair when no ``--init``
+is given, pairwise ICP, pose graph) and writes a Stanford ``.conf`` naming each scan by
+its file name. The poses are in the reference scan's frame, or in the frame of
+``--init``'s pose of the reference scan when initial poses are given. Prints one line
+per scan: the share of its points within the correspondence distance of another scan
+(fitness) and their RMS distance; with ``--truth``, the rotation (degrees) and
+translation error of its pose against the known one, both relative to the reference scan.
+Lengths are printed in millimetres when ``--units m`` (the default: Stanford scans are
+in metres) or ``mm``, else in the scans' own units.
+"""
+
+from __future__ import annotations
+
+HELP = "align overlapping scans into one frame (writes a Stanford .conf)"
+
+_UNITS = {"m": (1000.0, "mm"), "mm": (1.0, "mm"), "other": (1.0, "units")}
+
+
+def add_arguments(parser) -> None:
+    from .common import add_read_options
+
+    parser.add_argument("scans", nargs="+", metavar="SCAN", help="two or more overlapping scans (point clouds or meshes)")
+    parser.add_argument("-o", "--output", required=True, help="the .conf file to write")
+    parser.add_argument("--reference", metavar="SCAN", help="the scan whose frame is the common frame (default: the first)")
+    parser.add_argument("--init", metavar="CONF", help="initial poses (.conf naming the scans by file name)")
+    parser.add_argument("--truth", metavar="CONF", help="known poses (.conf) to report the error against")
+    parser.add_argument("--units", choices=tuple(_UNITS), default="m", help="the scans' length unit, for printing (default m)")
+    parser.add_argument("--voxel-size", type=float, help="down-sampling voxel edge (default: twice the point spacing)")
+    parser.add_argument("--threshold", type=float, help="final ICP correspondence distance (default: one voxel)")
+    parser.add_argument("--seed", type=int, default=0, help="RANSAC seed of global registration (default 0)")
+    parser.add_argument("-v", "--verbose", action="store_true", help="also list the pairs used and the pairs rejected, with the reason")
+    add_read_options(parser)
+
+
+def run(args) -> int:
+    import os
+    import time
+
+    import numpy as np
+
+    from ..alignment.multiview import align_scans
+    from ..errors import ScanmeshError
+    from ..io.conf import read_conf
+    from ..transforms import invert_rigid, rotation_angle_deg
+    from .common import check_output, read_input, summary
+
+    if len(args.scans) < 2:
+        raise ScanmeshError("align needs at least two scans", hint="list every scan to align")
+    if not args.output.lower().endswith(".conf"):
+        raise ScanmeshError("the poses are written as a Stanford .conf", path=args.output, hint="name the output *.conf")
+    check_output(args.output, args.scans + [p for p in (args.init, args.truth) if p])
+    names = [os.path.basename(p) for p in args.scans]
+    seen: dict[str, str] = {}
+    for path, name in zip(args.scans, names):
+        if name in seen:
+            raise ScanmeshError(f"two scans share the file name {name!r} ({seen[name]}, {path}); a .conf names scans by file name")
+        seen[name] = path
+    reference = _reference_index(args.reference, args.scans, names)
+    init = _poses_for(args.init, names, read_conf) if args.init else None
+    truth = _poses_for(args.truth, names, read_conf) if args.truth else None
+
+    scans = [read_input(args, p) for p in args.scans]
+    start = time.perf_counter()
+    result = align_scans(
+        scans,
+        reference=reference,
+        init=init,
+        voxel_size=args.voxel_size,
+        threshold=args.threshold,
+        seed=args.seed,
+        quiet=args.quiet,
+    )
+    seconds = time.perf_counter() - start
+    result.write_conf(args.output, names, frame=None if init is None else init[reference])
+
+    scale, unit = _UNITS[args.units]
+    width = max(len(n) for n in names)
+    for k, name in enumerate(names):
+        text = f"{name:<{width}}  fitness {result.fitness[k]:.3f}  rmse {scale * result.inlier_rmse[k]:.4g} {unit}"
+        if k == reference:
+            text += "  (reference)"
+        if truth is not None:
+            known = invert_rigid(truth[reference]) @ truth[k]
+            error = invert_rigid(known) @ result.poses[k]
+            text += f"  error {rotation_angle_deg(error):.4f} deg {scale * float(np.linalg.norm(error[:3, 3])):.4g} {unit}"
+        summary(args, text)
+    if args.verbose:
+        for p in result.pairs:
+            summary(args, f"pair {names[p.source]} -> {names[p.target]}: overlap {p.fitness:.2f}, rmse {scale * p.inlier_rmse:.4g} {unit}, weight {p.weight:.2f}")
+        for r in result.rejected:
+            summary(args, f"rejected {names[r.source]} -> {names[r.target]}: {r.reason}")
+    how = "from initial poses" if init is not None else "from no initial poses"
+    summary(
+        args,
+        f"aligned {len(names)} scans {how} on {len(result.pairs)} pairs ({len(result.rejected)} rejected) "
+        f"in {seconds:.2f} s -> {args.output}",
+    )
+    return 0
+
+
+def _reference_index(reference, paths: list[str], names: list[str]) -> int:
+    import os
+
+    from ..errors import ScanmeshError
+
+    if reference is None:
+        return 0
+    for k, (path, name) in enumerate(zip(paths, names)):
+        if reference in (path, name) or os.path.abspath(reference) == os.path.abspath(path):
+            return k
+    raise ScanmeshError(f"--reference {reference!r} is not one of the scans", hint="give one of the SCAN arguments or its file name")
+
+
+def _poses_for(conf_path: str, names: list[str], read_conf):
+    import numpy as np
+
+    from ..errors import ScanmeshError
+
+    conf = read_conf(conf_path)
+    missing = [n for n in names if n not in conf.scans]
+    if missing:
+        raise ScanmeshError(f"no pose for {', '.join(missing)}", path=conf_path, hint="the .conf must name every scan by file name")
+    return np.array([conf.scans[n] for n in names])
