@@ -1,0 +1,76 @@
+"""``scanmesh report``: the paper's evaluation regenerated from data (Figs. 2-6), and more.
+
+:func:`build_report` measures each dataset (:mod:`.runner`), then writes into one folder:
+``report.md`` and ``index.html`` (same tables and pictures; the page adds a WebGL viewer
+that works offline), the SVG figures (``fig4-*.svg``, ``fig5-faces.svg``,
+``fig6-vertices.svg``), renders under ``img/``, viewer meshes under ``mesh/``,
+``viewer.js`` and ``results.json`` (every number, JSON). Every file is written atomically.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import os
+from dataclasses import dataclass
+from importlib import resources
+from pathlib import Path
+
+from ..errors import ScanmeshError
+from ..io.atomic import atomic_output
+from .datasets import Dataset, default_data_root, file_dataset, select, shared_datasets
+from .runner import DatasetResult, Settings, WarmUp, measure
+
+__all__ = ["Dataset", "Report", "Settings", "build_report", "default_data_root", "file_dataset", "select", "shared_datasets"]
+
+
+@dataclass(frozen=True)
+class Report:
+    """What :func:`build_report` wrote: the folder, the per-dataset results and the environment."""
+
+    folder: Path
+    results: list[DatasetResult]
+    environment: dict
+    warm_up: dict
+
+    @property
+    def failed(self) -> list[DatasetResult]:
+        return [r for r in self.results if r.error]
+
+
+def _write_text(path: Path, text: str) -> None:
+    with atomic_output(path) as handle:
+        handle.write(text.encode("utf-8"))
+
+
+def build_report(datasets: list[Dataset], out_dir: str | os.PathLike, settings: Settings | None = None, *, argv: list[str] | None = None) -> Report:
+    """Measure ``datasets`` and write the report into ``out_dir`` (created if needed).
+
+    ``settings``: how thoroughly to measure (default :class:`Settings()`, the full report);
+    ``argv``: the command line to print in the report (default ``sys.argv[1:]``).
+    A dataset that fails is reported as failed and the others go on.
+    """
+    from .environment import environment
+    from .figures import figures
+    from .html import page
+    from .markdown import markdown
+
+    settings = settings or Settings()
+    folder = Path(out_dir)
+    if folder.exists() and not folder.is_dir():
+        raise ScanmeshError("exists and is not a folder", path=str(folder), hint="choose another --out")
+    folder.mkdir(parents=True, exist_ok=True)
+    env = environment(argv)
+    warm = WarmUp()
+    results = []
+    for i, dataset in enumerate(datasets, start=1):
+        results.append(measure(dataset, folder, settings, warm, index=f"[{i}/{len(datasets)}] "))
+    figs = figures(results)
+    for fig in figs:
+        _write_text(folder / fig.name, fig.svg)
+    _write_text(folder / "viewer.js", resources.files(__package__).joinpath("viewer.js").read_text(encoding="utf-8"))
+    _write_text(folder / "report.md", markdown(results, figs, env, warm.seconds))
+    _write_text(folder / "index.html", page(results, figs, env, warm.seconds))
+    record = {"environment": env, "warm_up": warm.seconds, "datasets": [dataclasses.asdict(r) for r in results]}
+    _write_text(folder / "results.json", json.dumps(record, indent=1, default=float) + "\n")
+    return Report(folder, results, env, warm.seconds)
