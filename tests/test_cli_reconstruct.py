@@ -58,6 +58,9 @@ def test_unposed_scans_are_aligned_first(blob_scans, tmp_path, capsys):
     [
         (["--smooth", "wobble:3"], "is not METHOD:N"),
         (["--smooth", "taubin:x"], "is not METHOD:N"),
+        (["--smooth", "taubin:\u00b2"], "is not METHOD:N"),
+        (["--smooth", "taubin:100000000000000000000"], "is not METHOD:N"),
+        (["--smooth", "taubin:0"], "is not METHOD:N"),
         (["--conf", "MISSING"], "No such file"),
     ],
 )
@@ -67,6 +70,21 @@ def test_bad_requests_give_one_error_line(blob_scans, tmp_path, capsys, extra, m
     assert cli.main(["reconstruct", files[0], "-o", str(tmp_path / "x.ply"), *extra]) == 1
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and message in err[0] and not (tmp_path / "x.ply").exists()
+
+
+def test_a_points_only_output_is_refused_before_any_work(blob_scans, tmp_path, capsys):
+    _, files = blob_scans
+    assert cli.main(["reconstruct", files[0], "-o", str(tmp_path / "x.xyz")]) == 1
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "hold points only" in err[0] and not (tmp_path / "x.xyz").exists()
+
+
+def test_points_on_a_line_give_an_error_not_an_empty_mesh(tmp_path, capsys):
+    line = tmp_path / "line.xyz"
+    line.write_text("".join(f"{t} {2 * t} {3 * t}\n" for t in range(6)))
+    assert cli.main(["reconstruct", str(line), "-o", str(tmp_path / "x.ply")]) == 1
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and ("line" in err[0] or "no faces" in err[0]) and not (tmp_path / "x.ply").exists()
 
 
 def test_a_scan_missing_from_the_conf_is_named(blob_scans, tmp_path, capsys):

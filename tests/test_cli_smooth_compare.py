@@ -14,14 +14,6 @@ from scanmesh.smoothing import smooth
 from scanmesh.synthetic.tessellate import icosphere
 
 
-@pytest.fixture(autouse=True)
-def _verbs(monkeypatch):
-    """Register the two verbs if the entry point does not list them yet."""
-    missing = [v for v in ("smooth", "compare") if v not in cli.VERBS]
-    if missing:
-        monkeypatch.setattr(cli, "VERBS", cli.VERBS + missing)
-
-
 @pytest.fixture
 def sphere_files(tmp_path):
     V, F = icosphere(3)
@@ -78,11 +70,14 @@ def test_compare_text_and_json(sphere_files, capsys):
     assert cli.main(["compare", str(ref), str(ref), "--samples", "2000"]) == 0
     text = capsys.readouterr().out
     assert "Hausdorff" in text and "100.00% of all" in text and "F-score" in text
+    assert "non-manifold edges 0" in text and "Euler characteristic 2" in text and "aspect ratio" in text
     assert cli.main(["compare", str(noisy), str(ref), "--samples", "2000", "--json"]) == 0
     data = json.loads(capsys.readouterr().out)
     assert data["reference"] == str(ref) and data["samples"] == 2000
     assert 0 < data["hausdorff_pct"] < 5 and data["recovered_faces"] is None
     assert data["faces"] == data["reference_faces"]
+    assert data["quality"]["euler_characteristic"] == 2 and data["quality"]["boundary_edges"] == 0
+    assert data["reference_quality"]["closed"] is True
 
 
 def test_compare_errors(sphere_files, tmp_path, capsys):

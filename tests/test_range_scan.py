@@ -311,3 +311,26 @@ def test_kinect_frame_perspective(shared_data):
         P, F = cloud.points, mesh.faces
         normal = np.cross(P[F[:, 1]] - P[F[:, 0]], P[F[:, 2]] - P[F[:, 0]])
         assert np.all(np.einsum("ij,ij->i", normal, P[F].mean(axis=1)) < 0)  # facing the sensor at 0
+
+
+def test_orthographic_synthetic_scans_are_projected_along_their_rays():
+    # regression: the orthographic scanner's identity viewpoint was taken for a point sensor
+    from scanmesh.synthetic import Blob, iter_scans
+
+    scan = next(iter_scans(Blob(), 5, resolution=(80, 80), noise=0.0, seed=0))
+    mesh = reconstruct_range(scan.cloud, use_grid=False, quiet=True)
+    assert mesh.metadata["view_source"] == "orthographic"
+    grid_faces = len(scan.cloud.grid_faces())
+    assert len(mesh.faces) >= 0.95 * grid_faces
+
+
+def test_auto_does_not_take_a_pcd_viewpoint_for_a_range_scan(tmp_path):
+    # regression: every PCD carries a VIEWPOINT, so "auto" made a range mesh of a closed object
+    import scanmesh
+    from scanmesh.synthetic import Sphere
+
+    pts, _ = Sphere().sample_surface(3000, seed=2)
+    scanmesh.write(tmp_path / "ball.pcd", pts)
+    cloud = scanmesh.read(tmp_path / "ball.pcd")
+    assert cloud.viewpoint is not None
+    assert scanmesh.reconstruct(cloud, quiet=True).metadata["method"] == "surface"

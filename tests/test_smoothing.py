@@ -252,8 +252,9 @@ def test_smoothing_commutes_with_rigid_motions(seed, method, offset):
     "kwargs, message",
     [
         ({"method": "bilateral"}, "method must be one of"),
-        ({"iterations": -1}, "non-negative integer"),
-        ({"iterations": 2.5}, "non-negative integer"),
+        ({"iterations": -1}, "an integer in 0..1,000,000"),
+        ({"iterations": 2.5}, "an integer in 0..1,000,000"),
+        ({"iterations": 10**20}, "an integer in 0..1,000,000"),
         ({"lam": 0.0}, "lam must lie in"),
         ({"lam": 0.5, "mu": -0.4}, "mu <= -lam"),
     ],

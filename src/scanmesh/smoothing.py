@@ -23,6 +23,7 @@ from numba import njit
 
 from .geometry import Mesh
 
+MAX_ITERATIONS = 1_000_000  # the step factors are an array: refuse before allocating it
 METHODS = ("taubin", "laplacian", "cotangent")
 
 
@@ -64,8 +65,8 @@ def smooth(
         raise TypeError(f"smooth expects a scanmesh Mesh, got {type(mesh).__name__}")
     if method not in METHODS:
         raise ValueError(f"method must be one of {', '.join(METHODS)}, got {method!r}")
-    if isinstance(iterations, bool) or not isinstance(iterations, (int, np.integer)) or iterations < 0:
-        raise ValueError(f"iterations must be a non-negative integer, got {iterations!r}")
+    if isinstance(iterations, bool) or not isinstance(iterations, (int, np.integer)) or not 0 <= iterations <= MAX_ITERATIONS:
+        raise ValueError(f"iterations must be an integer in 0..{MAX_ITERATIONS:,}, got {iterations!r}")
     if not 0.0 < lam <= 1.0:
         raise ValueError(f"lam must lie in (0, 1], got {lam!r}")
     if method == "taubin" and not mu <= -lam:

@@ -1,4 +1,6 @@
-"""``scanmesh compare MESH REF``: distances to a reference mesh, F-score and face recovery.
+"""``scanmesh compare MESH REF``: distances to a reference mesh, F-score and face recovery,
+with the mesh's own quality (holes, non-manifold edges and vertices, components, Euler
+characteristic, angles, aspect ratios) and the reference's beside it.
 
 Distances are point-to-triangle, both ways, over each mesh's vertices plus ``--samples``
 area-weighted random points; printed in units and in % of the reference's bbox diagonal,
@@ -30,7 +32,7 @@ def run(args) -> int:
 
     from ..errors import ScanmeshError
     from ..geometry import Mesh
-    from ..metrics import compare
+    from ..metrics import compare, quality
     from .common import read_input
 
     meshes = []
@@ -43,10 +45,15 @@ def run(args) -> int:
         result = compare(*meshes, samples=args.samples, seed=args.seed, fscore_fraction=args.fscore_fraction)
     except ValueError as exc:
         raise ScanmeshError(str(exc)) from None
+    ours, theirs = quality(meshes[0]), quality(meshes[1])
     if args.json:
-        print(json.dumps({"mesh": args.mesh, "reference": args.reference, **result.as_dict()}))
+        record = {"mesh": args.mesh, "reference": args.reference, **result.as_dict()}
+        print(json.dumps({**record, "quality": ours.as_dict(), "reference_quality": theirs.as_dict()}))
     else:
         print(f"{args.mesh} against {args.reference}:")
         print("\n".join(result.summary_lines()))
+        for name, q in ((args.mesh, ours), (args.reference, theirs)):
+            print(f"{name}:")
+            print("\n".join(f"  {line}" for line in q.summary_lines()))
     sys.stdout.flush()
     return 0

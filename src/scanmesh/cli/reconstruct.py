@@ -28,12 +28,18 @@ def add_arguments(parser) -> None:
 
 def parse_smooth(text: str) -> tuple[str, int]:
     """``"taubin:10"`` -> ``("taubin", 10)``; a bare method name means 10 iterations."""
-    from ..errors import ScanmeshError
+    import re
 
-    method, _, count = text.partition(":")
-    if method not in SMOOTH_METHODS or (count and not count.isdigit()):
-        raise ScanmeshError(f"--smooth {text!r} is not METHOD:N", hint=f"use e.g. taubin:10 (methods: {', '.join(SMOOTH_METHODS)})")
-    return method, int(count) if count else 10
+    from ..errors import ScanmeshError
+    from ..smoothing import MAX_ITERATIONS
+
+    match = re.fullmatch(r"([a-z]+)(?::([0-9]{1,7}))?", text, flags=re.ASCII)
+    if not match or match[1] not in SMOOTH_METHODS or not 1 <= int(match[2] or 10) <= MAX_ITERATIONS:
+        raise ScanmeshError(
+            f"--smooth {text!r} is not METHOD:N",
+            hint=f"use e.g. taubin:10 (methods: {', '.join(SMOOTH_METHODS)}; N from 1 to {MAX_ITERATIONS:,})",
+        )
+    return match[1], int(match[2] or 10)
 
 
 def conf_poses(conf_path: str, inputs: list[str]) -> list:
@@ -57,12 +63,15 @@ def conf_poses(conf_path: str, inputs: list[str]) -> list:
 def run(args) -> int:
     import time
 
+    from ..errors import DegenerateInputError
     from ..geometry import Mesh
     from ..io import write
+    from ..io.registry import check_mesh_output
     from ..reconstruction import reconstruct
     from .common import check_output, read_input, summary
 
     check_output(args.output, args.inputs)
+    check_mesh_output(args.output)  # a wrong format fails now, not after the work
     smoothing = parse_smooth(args.smooth) if args.smooth else None
     poses = conf_poses(args.conf, args.inputs) if args.conf else None
     clouds = [read_input(args, name) for name in args.inputs]
@@ -88,6 +97,11 @@ def run(args) -> int:
     if method == "auto" and len(clouds) > 1:
         method = "surface"
     mesh = reconstruct(cloud, method=method, quiet=args.quiet)
+    if not len(mesh.faces):
+        raise DegenerateInputError(
+            f"no faces could be made from {len(cloud.points):,} points (they lie on a line or a point?)",
+            path=args.inputs[0] if len(args.inputs) == 1 else None,
+        )
     if smoothing:
         from ..smoothing import smooth
 
@@ -98,7 +112,7 @@ def run(args) -> int:
     from ..metrics import quality
 
     q = quality(mesh)
-    opened = f"{q.boundary_loops} open boundary loops ({q.boundary_edges:,} edges)" if q.boundary_loops else "closed"
+    opened = "closed" if q.closed else f"{q.boundary_loops} open boundary loops ({q.boundary_edges:,} edges)"
     lines = [
         f"{', '.join(args.inputs) if len(args.inputs) <= 3 else f'{len(args.inputs)} inputs'} -> {args.output}: "
         f"{len(mesh.vertices):,} vertices, {len(mesh.faces):,} faces ({mesh.metadata.get('method', method)}), "

@@ -50,6 +50,18 @@ def format_module(path: str | os.PathLike, *, writing: bool = False):
     return importlib.import_module(f"scanmesh.io.{entry[0]}")
 
 
+def check_mesh_output(path: str | os.PathLike, n_faces: int | None = None) -> None:
+    """Raise unless ``path``'s format can hold a mesh's faces (before any work is done on it)."""
+    format_module(path, writing=True)
+    if extension(path) in POINT_ONLY:
+        faces = "the mesh's faces" if n_faces is None else f"the mesh's {n_faces:,} faces"
+        raise UnsupportedFormatError(
+            f"{extension(path)} files hold points only; {faces} would be lost",
+            path=str(path),
+            hint="write a mesh format (.ply .obj .off .stl), or mesh.to_cloud() (CLI: --points-only) for just the vertices",
+        )
+
+
 def read(path: str | os.PathLike, **options):
     """Read a point cloud or mesh from ``path``, choosing the reader by extension.
 
@@ -93,12 +105,8 @@ def write(path: str | os.PathLike, obj, **options) -> None:
     if not np.isfinite(obj.points).all():
         bad = int((~np.isfinite(obj.points).all(axis=1)).sum())
         raise InvalidDataError(f"{bad:,} points have NaN or Inf coordinates; no reader would take them back", path=str(path))
-    if isinstance(obj, Mesh) and len(obj.faces) and extension(path) in POINT_ONLY:
-        raise UnsupportedFormatError(
-            f"{extension(path)} files hold points only; the mesh's {len(obj.faces):,} faces would be lost",
-            path=str(path),
-            hint="write mesh.to_cloud() (CLI: --points-only) to keep just the vertices",
-        )
+    if isinstance(obj, Mesh) and len(obj.faces):
+        check_mesh_output(path, len(obj.faces))
     try:
         module.write(path, obj, **options)
     except ScanmeshError:

@@ -6,8 +6,9 @@
   lift, carve what is not surface (:mod:`.range_scan`);
 - ``"surface"`` — points all around an object: oriented normals, localized tangent-plane
   Delaunay, manifold repair, hole filling (:mod:`.surface`);
-- ``"auto"`` — ``"range"`` when the cloud is organized (a range grid) or carries a single
-  viewpoint, else ``"surface"``.
+- ``"auto"`` — ``"range"`` when the cloud is organized (a range grid: Stanford range
+  scans, organized PCD frames, synthetic scans), else ``"surface"``. A viewpoint alone
+  does not decide it: every PCD file carries one, closed objects too.
 """
 
 from __future__ import annotations
@@ -31,7 +32,7 @@ def reconstruct(cloud, *, method: str = "auto", quiet: bool = False, **options):
     elif not isinstance(cloud, PointCloud):
         cloud = PointCloud(as_points(cloud))
     if method == "auto":
-        method = "range" if cloud.grid is not None or cloud.viewpoint is not None else "surface"
+        method = "range" if cloud.grid is not None else "surface"
     if method == "range":
         from .range_scan import reconstruct_range
 

@@ -27,7 +27,9 @@ surface (it fills the convex hull of the projection) is carved away afterwards:
 The view plane and the rays come from, in this order:
 
 1. ``view_direction`` when given: orthographic projection along it (scanner -> scene);
-2. the cloud's ``viewpoint`` (PCD ``VIEWPOINT``, a Kinect frame): central projection from
+2. the cloud's ``viewpoint`` with ``metadata["camera"] == "orthographic"`` (the synthetic
+   orthographic scanner): parallel rays along the viewpoint's -z axis; any other
+   ``viewpoint`` (PCD ``VIEWPOINT``, a Kinect frame): central projection from
    the sensor position (rays diverge from it), except an identity viewpoint lying more
    than :data:`FAR_VIEWPOINT` bounding-box diagonals from the points — the PCD default in
    georeferenced coordinates (the airborne LiDAR tiles in UTM), which says nothing about
@@ -90,8 +92,8 @@ class ViewFrame:
         from the scanner.
     sensor : (3,) float64 sensor position relative to ``origin`` for a central
         projection, or None for an orthographic one.
-    source : where the frame came from: ``"view_direction"``, ``"viewpoint"``,
-        ``"georeferenced"``, ``"grid"`` or ``"pca"``.
+    source : where the frame came from: ``"view_direction"``, ``"orthographic"``,
+        ``"viewpoint"``, ``"georeferenced"``, ``"grid"`` or ``"pca"``.
     """
 
     origin: np.ndarray
@@ -276,6 +278,9 @@ def view_frame(cloud: PointCloud, *, view_direction=None) -> ViewFrame:
             raise ValueError(f"view_direction must be a finite non-zero (3,) vector, got {view_direction!r}")
         return ViewFrame(origin, _frame_axes(d), None, "view_direction")
     vp = cloud.viewpoint
+    if vp is not None and cloud.metadata.get("camera") == "orthographic":
+        # parallel rays along the sensor's -z (scanmesh.synthetic's orthographic scanner)
+        return ViewFrame(origin, _frame_axes(-vp[:3, 2]), None, "orthographic")
     if vp is not None:
         sensor = vp[:3, 3] - origin
         diagonal = float(np.linalg.norm(np.ptp(points, axis=0)))
