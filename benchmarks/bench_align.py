@@ -32,6 +32,8 @@ from pathlib import Path
 
 import numpy as np
 
+from benchmarks.timing import fmt_time, timed
+
 DATA = Path(os.environ.get("SCANMESH_SHARED_DATA", Path(__file__).resolve().parents[1].parent / "shared" / "data"))
 SCANS = DATA / "bunny" / "scans"
 THRESHOLD = 0.005  # Open3D's correspondence distance, as in issue 6
@@ -44,10 +46,6 @@ def _errors(T, truth):
     return rotation_angle_deg(invert_rigid(truth) @ T), float(np.linalg.norm(T[:3, 3] - truth[:3, 3])) * 1e3
 
 
-def _timed(fn, *args):
-    t = time.perf_counter()
-    out = fn(*args)
-    return time.perf_counter() - t, out
 
 
 # --- pipelines: each takes (source points, target points), returns a 4x4 -----------------
@@ -135,8 +133,6 @@ PIPELINES = [
 ]
 
 
-def _fmt_ms(t):
-    return f"{t * 1e3:.1f} ms" if t < 1 else f"{t:.2f} s"
 
 
 def _load():
@@ -164,7 +160,7 @@ def _bun045_table(clouds, poses, repeats, have_o3d):
     result = {}
     for _ in range(repeats):
         for name, fn in rows:
-            dt, T = _timed(fn, s, t)
+            dt, T = timed(fn, s, t)
             times[name].append(dt)
             result[name] = T
     medians = {name: float(np.median(v)) for name, v in times.items()}
@@ -178,7 +174,7 @@ def _bun045_table(clouds, poses, repeats, have_o3d):
     for name, median in medians.items():
         ratio = f"{median / medians[best]:.2f}x" if best else "—"
         rot, shift = errs[name]
-        lines.append(f"| {name} | {_fmt_ms(median)} | {rot:.3f} deg | {shift:.3f} mm | {ratio} |")
+        lines.append(f"| {name} | {fmt_time(median)} | {rot:.3f} deg | {shift:.3f} mm | {ratio} |")
     note = f"best Open3D pipeline within 0.1 deg / 0.1 mm: {best or 'none'}"
     return "\n".join(lines) + "\n\n" + note
 
@@ -203,10 +199,10 @@ def _pairs_table(clouds, poses, repeats, have_o3d):
         floor = align(s[np.random.default_rng(0).choice(len(s), min(len(s), 6000), replace=False)], t, init=truth).transform
         ours_t, o3d_t = [], []
         for _ in range(repeats):
-            dt, T_ours = _timed(ours_global, s, t)
+            dt, T_ours = timed(ours_global, s, t)
             ours_t.append(dt)
             if have_o3d:
-                dt, T_o3d = _timed(o3d_global, s, t)
+                dt, T_o3d = timed(o3d_global, s, t)
                 o3d_t.append(dt)
         cells = []
         for key, T, ts in (("ours", T_ours, ours_t), ("o3d", T_o3d if have_o3d else None, o3d_t)):
@@ -218,7 +214,7 @@ def _pairs_table(clouds, poses, repeats, have_o3d):
             tally[key][0] += rot < 0.1 and shift < 0.1
             tally[key][1] += frot < 0.1 and fshift < 0.1
             tally[key][2] += float(np.median(ts))
-            cells += [f"{rot:.3f} deg / {shift:.3f} mm (floor +{frot:.3f} deg / {fshift:.3f} mm)", _fmt_ms(float(np.median(ts)))]
+            cells += [f"{rot:.3f} deg / {shift:.3f} mm (floor +{frot:.3f} deg / {fshift:.3f} mm)", fmt_time(float(np.median(ts)))]
         frot, fshift = _errors(floor, truth)
         lines.append(f"| {a} -> {b} | {overlap:.2f} | {frot:.3f} deg / {fshift:.3f} mm | " + " | ".join(cells) + " |")
         print(f"  {a} -> {b} done", file=sys.stderr, flush=True)
@@ -344,7 +340,7 @@ def main(argv=None):
         print(f"## Synthetic: success rate (rotation error < 1 deg) against the initial rotation, {args.trials} axes each\n")
         print(_synthetic_sweep(args.trials, have_o3d) + "\n", flush=True)
         cold, warm = _compile_time()
-        print(f"numba compile: first register_global call with an empty cache {cold:.1f} s, second call {_fmt_ms(warm)}")
+        print(f"numba compile: first register_global call with an empty cache {cold:.1f} s, second call {fmt_time(warm)}")
     load = os.getloadavg()
     print(f"load average at end: {load[0]:.2f} {load[1]:.2f} {load[2]:.2f}")
     return 0

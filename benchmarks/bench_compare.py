@@ -20,7 +20,8 @@ import time
 
 import numpy as np
 
-from .bench_smooth import BUNNY, _fmt, _timed
+from .bench_smooth import BUNNY
+from .timing import fmt_time, timed
 
 TRIMESH_POINTS = 10_000
 
@@ -42,7 +43,7 @@ def main(argv=None):
     diagonal = float(np.linalg.norm(V.max(axis=0) - V.min(axis=0)))
     rng = np.random.default_rng(0)
     P = sample_surface(V, F, args.points, seed=1) + rng.normal(scale=1e-3 * diagonal, size=(args.points, 3))
-    first, _ = _timed(lambda: point_to_mesh_distance(P[:100], mesh))
+    first, _ = timed(lambda: point_to_mesh_distance(P[:100], mesh))
 
     runs = {"scanmesh point_to_mesh_distance": (lambda: point_to_mesh_distance(P, mesh)[0], len(P))}
     peer_versions = []
@@ -79,7 +80,7 @@ def main(argv=None):
     result = {}
     for _ in range(args.repeats):
         for name, (fn, _n) in runs.items():
-            t, result[name] = _timed(fn)
+            t, result[name] = timed(fn)
             times[name].append(t)
     ours = result["scanmesh point_to_mesh_distance"]
     median = {name: float(np.median(ts)) for name, ts in times.items()}
@@ -98,11 +99,11 @@ def main(argv=None):
         n = runs[name][1]
         diff = np.abs(np.asarray(result[name], dtype=np.float64) - ours[:n]).max() / diagonal * 100
         print(
-            f"| {name} | {n:,} | {_fmt(median[name])} | {per_point[name] * 1e6:.2f} | {per_point[name] / base:.2f}x | {diff:.2e} |"
+            f"| {name} | {n:,} | {fmt_time(median[name])} | {per_point[name] * 1e6:.2f} | {per_point[name] / base:.2f}x | {diff:.2e} |"
         )
-    whole = [_timed(lambda: compare(mesh, mesh))[0] for _ in range(3)]
-    print(f"\nfirst scanmesh call (numba compile or on-disk cache load): {_fmt(first)}")
-    print(f"compare(bunny, bunny), 200,000 samples each way + vertices: {_fmt(float(np.median(whole)))} (median of 3)")
+    whole = [timed(lambda: compare(mesh, mesh))[0] for _ in range(3)]
+    print(f"\nfirst scanmesh call (numba compile or on-disk cache load): {fmt_time(first)}")
+    print(f"compare(bunny, bunny), 200,000 samples each way + vertices: {fmt_time(float(np.median(whole)))} (median of 3)")
     return 0
 
 

@@ -22,6 +22,8 @@ import time
 
 import numpy as np
 
+from benchmarks.timing import fmt_time, timed
+
 SCIPY_TIMEOUT = 60.0
 
 
@@ -75,10 +77,6 @@ def _run_scipy(P):
     return Delaunay(P)
 
 
-def _timed(fn, P):
-    t = time.perf_counter()
-    fn(P)
-    return time.perf_counter() - t
 
 
 _SUBPROCESS_SCIPY = """
@@ -110,10 +108,6 @@ def _have_triangle():
     return True
 
 
-def _fmt(t):
-    if t is None:
-        return "—"
-    return f"{t * 1e3:.1f} ms" if t < 1 else f"{t:.2f} s"
 
 
 def _speed_table(repeats, cases):
@@ -125,9 +119,9 @@ def _speed_table(repeats, cases):
         ours, tri, sci = [], [], []
         scipy_note = ""
         for _ in range(repeats):
-            ours.append(_timed(_run_ours, P))
+            ours.append(timed(_run_ours, P)[0])
             if has_tri:
-                tri.append(_timed(_run_triangle, P))
+                tri.append(timed(_run_triangle, P)[0])
             if dist == "circle+centre":
                 if scipy_note:
                     continue
@@ -137,7 +131,7 @@ def _speed_table(repeats, cases):
                 else:
                     sci.append(t)
             else:
-                sci.append(_timed(_run_scipy, P))
+                sci.append(timed(_run_scipy, P)[0])
         mo = float(np.median(ours))
         mt = float(np.median(tri)) if tri else None
         ms = float(np.median(sci)) if sci else None
@@ -145,15 +139,15 @@ def _speed_table(repeats, cases):
             (
                 dist,
                 f"{len(P):,}",
-                _fmt(mo),
-                _fmt(mt),
-                _fmt(ms) if ms is not None else scipy_note or "—",
+                fmt_time(mo),
+                fmt_time(mt),
+                fmt_time(ms) if ms is not None else scipy_note or "—",
                 f"{mo / mt:.2f}x" if mt else "—",
                 f"{ms / mo:.1f}x" if ms else "—",
                 f"{len(P) / mo / 1e6:.2f}",
             )
         )
-        print(f"  {dist} {len(P)}: ours {_fmt(mo)}, triangle {_fmt(mt)}, scipy {_fmt(ms)}", file=sys.stderr, flush=True)
+        print(f"  {dist} {len(P)}: ours {fmt_time(mo)}, triangle {fmt_time(mt)}, scipy {fmt_time(ms)}", file=sys.stderr, flush=True)
     head = "| points | n | scanmesh dnc | Triangle | scipy (Qhull) | dnc / Triangle | scipy / dnc | Mpts/s |"
     lines = [head, "|" + "---|" * 8]
     lines += ["| " + " | ".join(r) + " |" for r in rows]

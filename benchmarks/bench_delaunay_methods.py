@@ -19,7 +19,8 @@ import time
 
 import numpy as np
 
-from benchmarks.bench_delaunay import GENERATORS, _fmt, _have_triangle, _run_triangle, _timed, _uniform, versions
+from benchmarks.bench_delaunay import GENERATORS, _have_triangle, _run_triangle, _uniform, versions
+from benchmarks.timing import fmt_time, timed
 
 METHODS = ("dnc", "incremental", "layers")
 CASES = [("uniform", 10**5), ("uniform", 10**6), ("grid", 10**6), ("clusters", 10**6)]
@@ -43,16 +44,16 @@ def _speed_table(repeats, cases):
         times = {name: [] for name in tools}
         for _ in range(repeats):
             for name, fn in tools.items():
-                times[name].append(_timed(fn, P))
+                times[name].append(timed(fn, P)[0])
         med = {name: float(np.median(t)) for name, t in times.items()}
         tri = med.get("Triangle")
         rows.append(
             [dist, f"{len(P):,}"]
-            + [_fmt(med[name]) for name in tools]
+            + [fmt_time(med[name]) for name in tools]
             + [f"{med['incremental'] / med['dnc']:.2f}x", f"{med['layers'] / med['dnc']:.2f}x"]
             + ([f"{med['incremental'] / tri:.2f}x"] if tri else [])
         )
-        print(f"  {dist} {len(P)}: " + ", ".join(f"{k} {_fmt(v)}" for k, v in med.items()), file=sys.stderr, flush=True)
+        print(f"  {dist} {len(P)}: " + ", ".join(f"{k} {fmt_time(v)}" for k, v in med.items()), file=sys.stderr, flush=True)
     head = ["points", "n", *tools, "incremental / dnc", "layers / dnc"] + (["incremental / Triangle"] if "Triangle" in tools else [])
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     lines += ["| " + " | ".join(r) + " |" for r in rows]

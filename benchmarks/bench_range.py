@@ -30,7 +30,8 @@ from pathlib import Path
 
 import numpy as np
 
-from benchmarks.bench_delaunay import _fmt, versions
+from benchmarks.bench_delaunay import versions
+from benchmarks.timing import fmt_time
 
 SCANS = ("bunny/scans/bun000.ply", "kinect_pairwise/capture0001.pcd")
 DATA = Path(os.environ.get("SCANMESH_SHARED_DATA", Path(__file__).resolve().parents[1].parent / "shared" / "data"))
@@ -114,8 +115,8 @@ def _table(path, repeats, with_open3d):
         bad = int(np.count_nonzero(uncovered_by_grid(cloud.grid, F)))
         med = float(np.median(times[name]))
         used = len(np.unique(F))
-        lines.append(f"| {name} | {len(F):,} | {used:,} | {bad:,} | {100 * bad / max(len(F), 1):.2f}% | {_fmt(med)} | {med / ours:.2f}x |")
-        print(f"  {Path(path).name} {name}: {_fmt(med)}", file=sys.stderr, flush=True)
+        lines.append(f"| {name} | {len(F):,} | {used:,} | {bad:,} | {100 * bad / max(len(F), 1):.2f}% | {fmt_time(med)} | {med / ours:.2f}x |")
+        print(f"  {Path(path).name} {name}: {fmt_time(med)}", file=sys.stderr, flush=True)
     lines.append(f"| (range-grid mesh, reference) | {len(grid_faces):,} | {len(np.unique(grid_faces)):,} | 0 | 0.00% | — | — |")
     return "\n".join(lines)
 

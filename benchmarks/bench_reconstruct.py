@@ -33,6 +33,8 @@ from pathlib import Path
 
 import numpy as np
 
+from benchmarks.timing import fmt_time, timed
+
 from benchmarks.bench_delaunay import versions
 
 DATA = Path(os.environ.get("SCANMESH_SHARED_DATA", Path(__file__).resolve().parents[1].parent / "shared" / "data"))
@@ -91,10 +93,6 @@ def _as_mesh(o3d_mesh):
     return Mesh(np.asarray(o3d_mesh.vertices), np.asarray(o3d_mesh.triangles))
 
 
-def _timed(fn, *args):
-    t = time.perf_counter()
-    out = fn(*args)
-    return time.perf_counter() - t, out
 
 
 def _quality(mesh, ref):
@@ -120,8 +118,6 @@ def _median(ts):
     return float(np.median(ts)) if ts else None
 
 
-def _fmt_t(t):
-    return "—" if t is None else (f"{t * 1e3:.0f} ms" if t < 1 else f"{t:.2f} s")
 
 
 _FIRST_CALL = """
@@ -176,15 +172,15 @@ def main(argv=None):
         cloud = PointCloud(pts, normals=normals)
         t_ours_n, t_ours, t_bpa, t_o3d = [], [], [], []
         for _ in range(repeats):
-            t, ours_n = _timed(reconstruct_surface, cloud)
+            t, ours_n = timed(reconstruct_surface, cloud)
             t_ours_n.append(t)
             if o3d:
-                t, bpa = _timed(_bpa, o3d, _o3d_cloud(o3d, pts, normals))
+                t, bpa = timed(_bpa, o3d, _o3d_cloud(o3d, pts, normals))
                 t_bpa.append(t)
-            t, ours = _timed(reconstruct_surface, pts)
+            t, ours = timed(reconstruct_surface, pts)
             t_ours.append(t)
             if o3d:
-                t, whole = _timed(_o3d_whole, o3d, pts)
+                t, whole = timed(_o3d_whole, o3d, pts)
                 t_o3d.append(t)
         row = (name, len(pts), _median(t_ours_n), _median(t_bpa), _median(t_ours), _median(t_o3d))
         speed.append(row)
@@ -202,7 +198,7 @@ def main(argv=None):
                 dens = np.asarray(dens)
                 mesh.remove_vertices_by_mask(dens < np.quantile(dens, 0.01))
                 tp = time.perf_counter() - t0
-                quality.append((name, f"Open3D Poisson d8 trimmed ({_fmt_t(tp)}, once)", _quality(_as_mesh(mesh), ref)))
+                quality.append((name, f"Open3D Poisson d8 trimmed ({fmt_time(tp)}, once)", _quality(_as_mesh(mesh), ref)))
         print(f"  ref faces {len(ref.faces)}", flush=True)
 
     print("\n| input | points | ours, given normals | BPA, given normals | ratio | ours, whole job | Open3D normals+orient+BPA | ratio |")
@@ -210,7 +206,7 @@ def main(argv=None):
     for name, n, a, b, c, d in speed:
         r1 = f"{a / b:.2f}x" if b else "—"
         r2 = f"{c / d:.2f}x" if d else "—"
-        print(f"| {name} | {n:,} | {_fmt_t(a)} | {_fmt_t(b)} | {r1} | {_fmt_t(c)} | {_fmt_t(d)} | {r2} |")
+        print(f"| {name} | {n:,} | {fmt_time(a)} | {fmt_time(b)} | {r1} | {fmt_time(c)} | {fmt_time(d)} | {r2} |")
     print("\n| input | method | faces (vs ref) | boundary edges | non-manifold edges / vertices | Delaunay-recoverable recovered | Hausdorff | mean to / from ref |")
     print("|---|---|---|---|---|---|---|---|")
     for name, method, q in quality:

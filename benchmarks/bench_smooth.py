@@ -24,17 +24,13 @@ from pathlib import Path
 
 import numpy as np
 
+from benchmarks.timing import fmt_time, timed
+
 BUNNY = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "bunny" / "reconstruction" / "bun_zipper.ply"
 
 
-def _timed(fn):
-    t = time.perf_counter()
-    out = fn()
-    return time.perf_counter() - t, out
 
 
-def _fmt(t):
-    return "—" if t is None else (f"{t * 1e3:.1f} ms" if t < 1 else f"{t:.2f} s")
 
 
 def _peers(V, F, iterations):
@@ -98,7 +94,7 @@ def main(argv=None):
     mesh = scanmesh.read(BUNNY)
     V, F = np.array(mesh.vertices), np.array(mesh.faces)
     it = args.iterations
-    first, _ = _timed(lambda: smooth(mesh, iterations=1))
+    first, _ = timed(lambda: smooth(mesh, iterations=1))
     ours = {
         f"scanmesh taubin x{it}": lambda: smooth(mesh, iterations=it).vertices,
         f"scanmesh taubin x{it}, mu -0.53": lambda: smooth(mesh, iterations=it, mu=-0.53).vertices,
@@ -111,7 +107,7 @@ def main(argv=None):
     result = {}
     for _ in range(args.repeats):
         for name, fn in runs.items():
-            t, result[name] = _timed(fn)
+            t, result[name] = timed(fn)
             times[name].append(t)
     centroid = V.mean(axis=0)
 
@@ -143,10 +139,10 @@ def main(argv=None):
         change, centred = volume(X, np.zeros(3)) / v0 - 1.0, volume(X, centroid) / c0 - 1.0
         theirs = "—" if trimesh_volume is None else f"{100 * (trimesh_volume(X) / t0 - 1.0):+.3f}%"
         print(
-            f"| {name} | {_fmt(median[name])} | {reference / median[name]:.2f}x | {100 * change:+.3f}% "
+            f"| {name} | {fmt_time(median[name])} | {reference / median[name]:.2f}x | {100 * change:+.3f}% "
             f"| {100 * centred:+.3f}% | {theirs} |"
         )
-    print(f"\nfirst scanmesh call (numba compile or on-disk cache load): {_fmt(first)}")
+    print(f"\nfirst scanmesh call (numba compile or on-disk cache load): {fmt_time(first)}")
     return 0
 
 
