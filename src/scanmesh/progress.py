@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import sys
+import threading
 import time
 
 
@@ -28,7 +29,17 @@ class Progress:
 
     def __enter__(self) -> "Progress":
         self._show(force=True)
+        if self.enabled:
+            # a stage that reports nothing for a while (one long kernel, a JIT compile)
+            # still shows its elapsed time ticking
+            self._stop = threading.Event()
+            self._ticker = threading.Thread(target=self._tick, daemon=True)
+            self._ticker.start()
         return self
+
+    def _tick(self) -> None:
+        while not self._stop.wait(0.5):
+            self._show()
 
     def advance(self, k: int = 1) -> None:
         self.done += k
@@ -53,5 +64,7 @@ class Progress:
 
     def __exit__(self, *exc) -> None:
         if self.enabled:
+            self._stop.set()
+            self._ticker.join()
             sys.stderr.write("\r\x1b[K")
             sys.stderr.flush()
