@@ -13,6 +13,7 @@ from test_icp import pose_error, random_rotation
 from scanmesh import synthetic
 from scanmesh.alignment import register_global
 from scanmesh.alignment.features import FPFH_LENGTH, fpfh, orient_towards
+from scanmesh.alignment.global_registration import VOXEL_FRACTION, describe
 from scanmesh.geometry import PointCloud
 from scanmesh.normals import estimate_normals
 from scanmesh.transforms import apply_transform, invert_rigid, rigid, rotation_angle_deg
@@ -61,6 +62,28 @@ def test_result_is_deterministic(blob_scans):
     a, b = register_global(source, target, seed=3), register_global(source, target, seed=3)
     np.testing.assert_array_equal(a.transform, b.transform)
     assert a.n_iter == b.n_iter and a.method == "fpfh_ransac+point_to_plane"
+
+
+def test_given_descriptors_give_the_computed_result(blob_scans):
+    source, target, _ = blob_scans[2]
+    voxel = VOXEL_FRACTION * float(np.linalg.norm(target.points.max(axis=0) - target.points.min(axis=0)))
+    src_d, tgt_d = describe(source, voxel), describe(target, voxel)
+    inside = register_global(source, target, seed=1)
+    for given in (
+        register_global(source, target, seed=1, source_descriptors=src_d, target_descriptors=tgt_d),
+        register_global(source, target, seed=1, target_descriptors=tgt_d),  # its voxel is the default
+    ):
+        np.testing.assert_array_equal(given.transform, inside.transform)
+        assert (given.n_iter, given.fitness, given.inlier_rmse) == (inside.n_iter, inside.fitness, inside.inlier_rmse)
+    m = len(tgt_d.points)
+    assert tgt_d.normals.shape == (m, 3) and tgt_d.features.shape == (m, FPFH_LENGTH) and tgt_d.voxel_size == voxel
+    assert not tgt_d.features.flags.writeable
+    facing = np.einsum("ij,ij->i", tgt_d.normals, target.viewpoint[:3, 3] - tgt_d.points)
+    assert (facing >= 0).all()  # oriented towards the sensor
+    with pytest.raises(ValueError, match="voxel_size"):
+        register_global(source, target, voxel_size=2 * voxel, target_descriptors=tgt_d)
+    with pytest.raises(ValueError, match="Descriptors"):
+        register_global(source, target, source_descriptors=tgt_d.features)
 
 
 def test_unrelated_clouds_fail_without_raising(blob_scans):

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import os
 
 import numpy as np
 import pytest
@@ -57,6 +56,10 @@ def test_synthetic_scans_from_no_poses(seed):
     assert (result.inlier_rmse < 3 * NOISE).all()
     for r in result.rejected:
         assert r.reason and "\n" not in r.reason
+    # from no poses every pair is tried: each ends used or rejected, never both or neither
+    used = [(p.source, p.target) for p in result.pairs]
+    dropped = [(r.source, r.target) for r in result.rejected]
+    assert sorted(used + dropped) == [(i, j) for i in range(5) for j in range(i + 1, 5)]
 
 
 @pytest.mark.parametrize("seed", range(3))
@@ -158,11 +161,6 @@ def test_bunny_subset_from_no_poses(shared_data):
     assert ours < stanford
 
 
-@pytest.mark.skipif(
-    not os.environ.get("SCANMESH_LONG_TESTS"),
-    reason="all ten bunny scans from no poses take 40-90 s on 2 cores; set SCANMESH_LONG_TESTS=1 "
-    "(test_bunny_subset_from_no_poses covers four of them)",
-)
 def test_all_ten_bunny_scans_from_no_poses(shared_data):
     folder = shared_data / "bunny" / "scans"
     names = list(read_conf(folder / "bun.conf").scans)

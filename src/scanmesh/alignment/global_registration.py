@@ -8,12 +8,17 @@ rejects the draw unless the three pairwise distances agree between the two sides
 within the inlier distance with their oriented normals agreeing; the best pose is
 re-fitted to its inliers and refined by ICP, first on the down-sampled sets, then with
 a fixed sample of the source against the full target.
+
+The down-sampled points, normals and descriptors of a cloud (:class:`Descriptors`,
+from :func:`describe`) can be computed once and given to every registration of that
+cloud, as multi-view alignment does.
 """
 
 from __future__ import annotations
 
 import math
 import time
+from dataclasses import dataclass
 
 import numpy as np
 from numba import njit
@@ -22,7 +27,15 @@ from scipy.spatial import cKDTree
 from ..geometry import PointCloud
 from ..normals import estimate_normals
 from .features import fpfh, orient_towards
-from .icp import METHODS, align, cloud_arrays, evaluate, kabsch_kernel, point_tree, query_workers
+from .icp import (
+    METHODS,
+    align,
+    cloud_arrays,
+    evaluate,
+    kabsch_kernel,
+    point_tree,
+    query_workers,
+)
 from .result import Alignment
 from .voxel import voxel_down_sample
 
@@ -47,6 +60,36 @@ MIN_MUTUAL = 30
 REFINE_SAMPLE = 3000
 
 
+@dataclass(frozen=True, eq=False)
+class Descriptors:
+    """A point set prepared for :func:`register_global` (made by :func:`describe`).
+
+    ``points (m, 3) float64``: voxel centroids of the cloud (its units); ``normals (m, 3)``:
+    their unit PCA normals, oriented towards the sensor; ``features (m, 33) float64``:
+    their FPFH descriptors; ``feature_tree``: a cKDTree on ``features``; ``voxel_size``:
+    the voxel edge they were made with. The arrays are read-only.
+    """
+
+    points: np.ndarray
+    normals: np.ndarray
+    features: np.ndarray
+    feature_tree: cKDTree
+    voxel_size: float
+
+
+def describe(cloud, voxel_size: float) -> Descriptors:
+    """The :class:`Descriptors` of ``cloud`` (PointCloud, Mesh or ``(n, 3)`` array) at
+    ``voxel_size`` (its units), exactly as :func:`register_global` computes them: voxel
+    down-sampling, k=16 PCA normals turned towards the cloud's ``viewpoint`` (else +z),
+    FPFH with a radius of :data:`FEATURE_RADIUS` voxels."""
+    points, _ = cloud_arrays(cloud, "cloud", caller="describe")
+    voxel_size = _check_voxel_size(voxel_size)
+    ds, normals, features = _describe(points, getattr(cloud, "viewpoint", None), voxel_size)
+    for a in (ds, normals, features):
+        a.flags.writeable = False
+    return Descriptors(ds, normals, features, cKDTree(features), voxel_size)
+
+
 def register_global(
     source,
     target,
@@ -58,6 +101,8 @@ def register_global(
     confidence: float = 0.999,
     min_fitness: float = 0.25,
     seed: int = 0,
+    source_descriptors: Descriptors | None = None,
+    target_descriptors: Descriptors | None = None,
 ) -> Alignment:
     """Register ``source`` onto ``target`` from no initial pose; returns an :class:`Alignment`.
 
@@ -77,6 +122,10 @@ def register_global(
     target's spacing). ``fitness``/``inlier_rmse`` are those of the last stage.
     When the fitness is below ``min_fitness`` the result has ``degenerate=True`` and a
     ``degenerate_reason`` saying the registration failed (no exception is raised).
+    ``source_descriptors``, ``target_descriptors``: :func:`describe` of ``source`` /
+    ``target``, computed once and reused (the result is the same as without them); their
+    ``voxel_size`` is the default one and must equal ``voxel_size`` when both are given.
+    Only the refinement against the full target then uses ``source`` and ``target``.
     """
     start = time.perf_counter()
     if refine is not None and refine not in METHODS:
@@ -87,14 +136,18 @@ def register_global(
         raise ValueError(f"max_ransac_iterations must be at least 1, got {max_ransac_iterations}")
     src, _ = cloud_arrays(source, "source", caller="register_global")
     tgt, tgt_normals = cloud_arrays(target, "target", caller="register_global")
+    given = [d for d in (target_descriptors, source_descriptors) if d is not None]
+    if any(not isinstance(d, Descriptors) for d in given):
+        raise ValueError("source_descriptors and target_descriptors must be Descriptors from describe()")
     if voxel_size is None:
-        voxel_size = VOXEL_FRACTION * float(np.linalg.norm(tgt.max(axis=0) - tgt.min(axis=0)))
-    if not (voxel_size > 0 and math.isfinite(voxel_size)):
-        raise ValueError(f"voxel_size must be positive and finite, got {voxel_size}")
-
-    src_ds, src_n, src_f = _describe(src, getattr(source, "viewpoint", None), voxel_size)
-    tgt_ds, tgt_n, tgt_f = _describe(tgt, getattr(target, "viewpoint", None), voxel_size)
-    corr_s, corr_t = _match(src_f, tgt_f)
+        voxel_size = given[0].voxel_size if given else VOXEL_FRACTION * float(np.linalg.norm(tgt.max(axis=0) - tgt.min(axis=0)))
+    voxel_size = _check_voxel_size(voxel_size)
+    if any(d.voxel_size != voxel_size for d in given):
+        raise ValueError(f"descriptors made at voxel_size {[d.voxel_size for d in given]} given for voxel_size {voxel_size}")
+    src_d = describe(source, voxel_size) if source_descriptors is None else source_descriptors
+    tgt_d = describe(target, voxel_size) if target_descriptors is None else target_descriptors
+    src_ds, src_n, tgt_ds, tgt_n = src_d.points, src_d.normals, tgt_d.points, tgt_d.normals
+    corr_s, corr_t = _match(src_d, tgt_d)
     T = np.eye(4)
     draws, inliers = 0, 0
     if len(corr_s) >= 3:
@@ -149,6 +202,13 @@ def register_global(
     )
 
 
+def _check_voxel_size(voxel_size) -> float:
+    voxel_size = float(voxel_size)
+    if not (voxel_size > 0 and math.isfinite(voxel_size)):
+        raise ValueError(f"voxel_size must be positive and finite, got {voxel_size}")
+    return voxel_size
+
+
 def _describe(points, viewpoint, voxel_size):
     """Down-sampled points, their oriented normals and FPFH descriptors."""
     ds, _ = voxel_down_sample(points, voxel_size)
@@ -159,15 +219,16 @@ def _describe(points, viewpoint, voxel_size):
     return ds, normals, fpfh(ds, normals, radius=FEATURE_RADIUS * voxel_size, tree=tree)
 
 
-def _match(src_f, tgt_f):
+def _match(src: Descriptors, tgt: Descriptors):
     """Indices ``(corr_s, corr_t)`` of mutual nearest descriptors (all source->target
     nearest ones when fewer than :data:`MIN_MUTUAL` are mutual)."""
+    src_f, tgt_f = src.features, tgt.features
     if len(src_f) == 0 or len(tgt_f) == 0:
         return np.zeros(0, np.int64), np.zeros(0, np.int64)
     # approximate neighbours (within 2x the nearest distance, eps=1): 4x faster in 33-D,
     # 97% the same on the bunny, and the mutual check drops most of the rest (measured)
-    _, fwd = cKDTree(tgt_f).query(src_f, eps=MATCH_EPS, workers=query_workers(len(src_f)))
-    _, back = cKDTree(src_f).query(tgt_f, eps=MATCH_EPS, workers=query_workers(len(tgt_f)))
+    _, fwd = tgt.feature_tree.query(src_f, eps=MATCH_EPS, workers=query_workers(len(src_f)))
+    _, back = src.feature_tree.query(tgt_f, eps=MATCH_EPS, workers=query_workers(len(tgt_f)))
     mutual = np.flatnonzero(back[fwd] == np.arange(len(src_f)))
     if len(mutual) < MIN_MUTUAL:
         mutual = np.arange(len(src_f))

@@ -6,7 +6,9 @@
    normals; all later stages work on these clouds.
 2. **Pairs**: with ``init`` poses, the pairs whose clouds overlap under those poses are
    refined by point-to-plane ICP from them; without, every pair is registered from no
-   pose by :func:`~scanmesh.alignment.register_global` (FPFH + RANSAC, then ICP). A pair
+   pose by :func:`~scanmesh.alignment.register_global` (FPFH + RANSAC, then ICP), each
+   scan's descriptors computed once (:func:`~scanmesh.alignment.global_registration.describe`,
+   one feature voxel for all scans). A pair
    is kept when its overlap (fitness, the larger of the two directions) and its
    point-to-plane inlier RMSE against the correspondence distance say the two scans
    really lie on one surface.
@@ -16,9 +18,9 @@
    graph's cost is each pair's ICP cost to second order: the optimum is close to the one
    of simultaneous multi-view ICP. A robust loss (line process) down-weights wrong pairs;
    pairs left with a small weight are dropped as inconsistent with the loops.
-4. **Re-linearization, coarse to fine**: each kept pair is refined by ICP again from
-   the graph's poses with a smaller correspondence distance, its information
-   recomputed, and the graph solved again (``rounds`` solves in all; the pairs are
+4. **Re-linearization, coarse to fine**: each pair that overlaps enough under the
+   graph's poses is refined by ICP again from them with a smaller correspondence
+   distance, its information recomputed, and the graph solved again (``rounds`` solves in all; the pairs are
    judged after a first ICP at the first solve's distance).
 
 Poses map each scan's coordinates into the reference scan's frame (``poses[reference]``
@@ -39,7 +41,7 @@ from ..geometry import check_finite, points_of
 from ..normals import estimate_normals
 from ..progress import Progress
 from ..transforms import apply_transform, invert_rigid
-from .global_registration import register_global
+from .global_registration import VOXEL_FRACTION, describe, register_global
 from .icp import align, point_spacing
 from .pose_graph import (
     PoseEdge,
@@ -51,6 +53,9 @@ from .voxel import voxel_down_sample
 
 #: A pair whose robust pose-graph weight ends below this is dropped as a wrong match.
 MIN_EDGE_WEIGHT = 0.1
+#: ICP iterations per pair in the re-linearization rounds: from the pose graph's poses
+#: more iterations changed no bunny pose by 0.001 degree or 0.001 mm (measured).
+REFINE_ITERATIONS = 20
 
 
 @dataclass(frozen=True)
@@ -98,8 +103,8 @@ class MultiAlignment:
     reference : index of the reference scan.
     voxel_size, threshold : the down-sampling voxel edge and the final ICP
         correspondence distance used (scans' units).
-    stage_seconds : wall time of each stage (``"downsample"``, ``"pairs"``,
-        ``"pose_graph"``, ``"refine"``, ``"report"``).
+    stage_seconds : wall time of each stage (``"downsample"``, ``"features"`` (without
+        ``init``), ``"pairs"``, ``"pose_graph"``, ``"refine"``, ``"report"``).
     """
 
     poses: np.ndarray
@@ -165,7 +170,8 @@ def align_scans(
     rounds : pose-graph solves, at correspondence distances in geometric steps from the
         coarse distance down to ``threshold`` (the coarse one excluded: with the default
         2, at two voxels and then one). Before each, every kept pair's ICP is re-run at
-        that distance, from the previous graph's poses after the first.
+        that distance; after the first, every pair overlapping by ``min_fitness`` within
+        twice that distance under the previous graph's poses is registered from them.
     seed : seed of global registration's RANSAC (results are deterministic).
     quiet : no progress lines (they appear only on a TTY anyway).
 
@@ -201,6 +207,10 @@ def align_scans(
     if init_poses is None:
         candidates = [(i, j, None) for i in range(n) for j in range(i + 1, n)]
         stage = "global registration"
+        # one feature voxel for all pairs, so that each scan's descriptors are computed once
+        feature_voxel = VOXEL_FRACTION * float(np.median([np.linalg.norm(np.ptp(s.points, axis=0)) for s in fine]))
+        described = [describe(s.cloud, feature_voxel) for s in fine]
+        timer.lap("features")
     else:
         candidates = _overlapping_pairs(fine, init_poses, coarse)
         stage = "pairwise ICP"
@@ -209,7 +219,10 @@ def align_scans(
     with Progress(f"{stage} ({len(candidates)} pairs)", total=len(candidates), quiet=quiet) as progress:
         for i, j, T0 in candidates:
             if T0 is None:
-                found = register_global(fine[i].cloud, fine[j].cloud, threshold=coarse, seed=seed)
+                found = register_global(
+                    fine[i].cloud, fine[j].cloud, threshold=coarse, seed=seed,
+                    source_descriptors=described[i], target_descriptors=described[j],
+                )
             else:
                 found = align(fine[i].cloud, fine[j].cloud, init=T0, threshold=coarse)
             result = align(fine[i].cloud, fine[j].cloud, init=found.transform, threshold=distances[0])
@@ -222,12 +235,18 @@ def align_scans(
         if round_ > 0:
             # Every pair that overlaps under the graph's poses, registered from them: a pair
             # global registration got wrong, or one dropped as inconsistent, gets a new chance.
+            # Pairs that overlap too little even at twice the distance cannot pass the test
+            # after ICP from these (close) poses: they are not tried (saves a third of the
+            # round on the bunny, same poses; measured).
             test = _PairTest(min_fitness, max_rmse_ratio, distance)
-            candidates = _overlapping_pairs(fine, poses, distance)
+            candidates = _overlapping_pairs(fine, poses, distance, min_overlap=min_fitness)
+            tried = {(i, j) for i, j, _ in candidates}
+            for key in kept.keys() - tried:
+                rejected[key] = f"overlap < {min_fitness:.2f} of the points within {2 * distance:.3g} under the pose graph's poses"
             kept = {}
             with Progress(f"refining pairs (round {round_ + 1} of {rounds})", total=len(candidates), quiet=quiet) as progress:
                 for i, j, T0 in candidates:
-                    result = align(fine[i].cloud, fine[j].cloud, init=T0, threshold=distance)
+                    result = align(fine[i].cloud, fine[j].cloud, init=T0, threshold=distance, max_iterations=REFINE_ITERATIONS)
                     _sort(kept, rejected, (i, j), *test.judge(fine, i, j, result, result))
                     progress.advance()
             timer.lap("refine")
@@ -414,15 +433,18 @@ def _check_connected(n: int, kept, reference: int) -> None:
 
 
 def _overlapping_pairs(fine: list[_Scan], init_poses: np.ndarray, threshold: float, min_overlap: float = 0.05):
-    """Pairs ``(i, j, T0)`` whose clouds overlap under ``init_poses`` (within 2 x threshold)."""
+    """Pairs ``(i, j, T0)`` whose clouds overlap under ``init_poses``: at least ``min_overlap``
+    of the points of scan ``i`` or of scan ``j`` lie within 2 x threshold of the other scan."""
     out = []
     n = len(fine)
     for i in range(n):
         for j in range(i + 1, n):
             T0 = invert_rigid(init_poses[j]) @ init_poses[i]
-            d, _ = fine[j].tree.query(apply_transform(fine[i].points, T0), distance_upper_bound=2 * threshold, workers=-1)
-            if np.isfinite(d).mean() >= min_overlap:
-                out.append((i, j, T0))
+            for a, b, T in ((i, j, T0), (j, i, invert_rigid(T0))):
+                d, _ = fine[b].tree.query(apply_transform(fine[a].points, T), distance_upper_bound=2 * threshold, workers=-1)
+                if np.isfinite(d).mean() >= min_overlap:
+                    out.append((i, j, T0))
+                    break
     return out
 
 

@@ -125,9 +125,10 @@ def _mesh_vertices(path: Path, max_points: int | None, mesh: Mesh | None = None,
     mesh = _read(path) if mesh is None else mesh
     if not isinstance(mesh, Mesh) or len(mesh.faces) == 0:
         raise ScanmeshError("expected a mesh with faces", path=str(path))
-    cloud = PointCloud(mesh.vertices)
+    used = np.unique(mesh.faces)  # vertices in no face are not part of the surface
+    cloud = PointCloud(mesh.vertices[used])
     small = subsample(cloud, max_points)
-    notes = (f"vertices of {path.name} ({len(mesh.vertices):,}), without their faces or normals",)
+    notes = (f"the {len(used):,} vertices of {path.name} used by its faces (of {len(mesh.vertices):,}), without their faces or normals",)
     if len(small) < len(cloud):
         notes += (f"quick mode: {len(small):,} of the {len(cloud):,} vertices",)
     return Loaded(small, mesh, "surface", notes=notes, **options)
