@@ -12,12 +12,17 @@ from hypothesis import strategies as st
 from strategies import hard_point_sets
 
 from scanmesh import delaunay, mesh_topology
-from scanmesh.errors import DegenerateInputError
+from scanmesh.errors import DegenerateInputError, InvalidDataError
 from scanmesh.geometry import Mesh, PointCloud
 from scanmesh.predicates import incircle, orient2d
-from scanmesh.reconstruction.surface import reconstruct_surface
+from scanmesh.reconstruction.merge import merge_scans
+from scanmesh.reconstruction.surface import (
+    _without_tiny_components,
+    consolidated,
+    reconstruct_surface,
+)
 from scanmesh.reconstruction.tangent_delaunay import delaunay_rings
-from scanmesh.synthetic import Blob, Sphere, Torus
+from scanmesh.synthetic import Blob, Sphere, Torus, iter_scans
 
 
 def _ring_of_origin(q2):
@@ -222,3 +227,81 @@ def test_bunny_meets_the_goals_with_measured_margins(shared_data):
     assert abs(len(f) / len(ref.faces) - 1) < 0.01
     recoverable = delaunay_recoverable_faces(ref)
     assert recovered_faces(mesh, ref)[recoverable].mean() >= 0.98
+
+
+# ------------------------------------------------------------------ merged scans
+
+def test_consolidation_merges_two_offset_sheets_and_keeps_a_slab():
+    rng = np.random.default_rng(3)
+    xy = rng.uniform(0.0, 10.0, (2000, 2))
+    inner = (xy > 2.0).all(axis=1) & (xy < 8.0).all(axis=1)
+    sheets = np.c_[xy, np.where(np.arange(2000) % 2, 0.15, -0.15)]  # two sheets 0.3 apart, spacing ~0.3 each
+    flat = consolidated(sheets, 24)
+    assert np.abs(flat[inner, :2] - xy[inner]).max() < 0.1  # moved mostly along z
+    assert np.abs(flat[inner, 2]).mean() < 0.3 * 0.15  # measured 0.04
+    # a slab's faces 1.2 apart (4x the spacing) stay apart
+    slab = np.c_[xy, np.where(np.arange(2000) % 2, 0.6, -0.6)]
+    assert np.abs(consolidated(slab, 24)[:, 2]).mean() > 0.9 * 0.6
+
+
+def test_tiny_components_are_dropped_and_reported():
+    pts, _ = Sphere().sample_surface(4000, seed=5)
+    mesh = reconstruct_surface(pts, quiet=True)
+    assert mesh.metadata["components_dropped"] == []
+    tetra = 4000 + np.array([[0, 2, 1], [0, 1, 3], [1, 2, 3], [0, 3, 2]])
+    faces = np.vstack([mesh.faces, tetra])
+    kept, dropped = _without_tiny_components(faces, 1e-3)
+    assert np.array_equal(kept, mesh.faces) and dropped == [4]
+    assert np.array_equal(_without_tiny_components(faces, 0)[0], faces)
+
+
+def test_merged_blob_scans_close_across_the_seams():
+    # regression: normals turned towards each point's own scanner got random sides where the
+    # scanner saw the surface edge-on, leaving 57-154 edge loops along the seams
+    scans = list(iter_scans(Blob(), 5, resolution=(160, 160), noise=0.002, seed=0))
+    merged = merge_scans([s.cloud for s in scans], [s.pose for s in scans])
+    mesh = reconstruct_surface(merged, quiet=True)
+    assert mesh.metadata["consolidated"] > 0 and mesh.metadata["normals"] == "estimated, towards the scanners"
+    f = mesh.faces
+    assert len(mesh_topology.nonmanifold_edges(f)) == 0 and mesh_topology.face_components(f)[1] == 1
+    # only the unscanned bottom (measured: one loop of 16 edges, left open as too wide) stays open
+    loops = mesh_topology.boundary_loops(f)
+    assert len(loops) <= 1 and sorted(map(len, loops)) == mesh.metadata["wide_loops_open"]
+    assert mesh_topology.euler_characteristic(f, len(mesh.vertices)) == 2 - len(loops)
+    assert _signed_volume(mesh) > 0
+    assert np.abs(Blob().distance(mesh.vertices[np.unique(f)])).max() < 0.02
+
+
+def test_a_wide_unscanned_part_stays_open():
+    scans = list(iter_scans(Blob(), 5, resolution=(120, 120), noise=0.002, seed=1))
+    merged = merge_scans([s.cloud for s in scans], [s.pose for s in scans])
+    mesh = reconstruct_surface(merged, quiet=True)
+    wide = mesh.metadata["wide_loops_open"]
+    assert len(wide) == 1 and wide[0] <= 50  # short enough to fill, but 39 median edges across
+    loops = mesh_topology.boundary_loops(mesh.faces)
+    assert sorted(map(len, loops), reverse=True) == mesh.metadata["open_loops"]
+    capped = reconstruct_surface(merged, quiet=True, max_hole_extent=None)
+    assert capped.metadata["wide_loops_open"] == [] and len(capped.faces) == len(mesh.faces) + wide[0] - 2
+
+
+def test_ten_bunny_scans_make_one_closed_surface(shared_data):
+    """bun.conf's ten scans merged: 77 loops (1,396 boundary edges) and 133 components before
+    consolidation and the spanning-tree orientation; one surface open only at the base after
+    (2026-12-15)."""
+    import scanmesh
+
+    folder = shared_data / "bunny" / "scans"
+    conf = scanmesh.read_conf(folder / "bun.conf")
+    merged = merge_scans([scanmesh.read(folder / name) for name in conf.scans], list(conf.scans.values()))
+    mesh = reconstruct_surface(merged, quiet=True)
+    f = mesh.faces
+    assert len(mesh_topology.nonmanifold_edges(f)) == 0
+    assert len(mesh_topology.nonmanifold_vertices(f, len(mesh.vertices))) == 0
+    loops = mesh_topology.boundary_loops(f)
+    assert sum(map(len, loops)) == sum(mesh.metadata["wide_loops_open"]) <= 200  # the open bottom, measured 57
+    assert len(loops) <= 3 and mesh.vertices[np.concatenate(loops), 1].max() < 0.07  # y is up: near the base
+    assert mesh_topology.face_components(f)[1] <= 3  # measured 1
+    assert mesh.metadata["displacement_mean"] < 0.2e-3  # measured 0.095 mm
+    reference = scanmesh.read(shared_data / "bunny" / "reconstruction" / "bun_zipper.ply")
+    result = scanmesh.compare(mesh, reference, samples=20_000)
+    assert result.mean_to_reference < 0.15e-3 and result.mean_from_reference < 0.15e-3  # measured 0.070, 0.060 mm

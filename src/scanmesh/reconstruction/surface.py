@@ -1,9 +1,17 @@
 """Closed-object reconstruction: points all around an object in, a closed oriented mesh out.
 
-Stages: oriented normals (given, turned towards the scanner viewpoints, or estimated by
-PCA and oriented along the Hoppe spanning tree), localized tangent-plane Delaunay
-(:mod:`.tangent_delaunay`), manifold repair (:func:`.repair.make_manifold`) and hole
-filling (:func:`.holes.fill_holes`). Faces are CCW seen from outside.
+Stages: consolidation of merged scans (below), oriented normals (given, turned towards
+the scanner viewpoints, or estimated by PCA and oriented along the Hoppe spanning tree),
+localized tangent-plane Delaunay (:mod:`.tangent_delaunay`), manifold repair
+(:func:`.repair.make_manifold`), dropping of tiny components and hole filling
+(:func:`.holes.fill_holes`). Faces are CCW seen from outside.
+
+Where aligned scans overlap, their sheets interleave a fraction of the sampling spacing
+apart along the normal (bunny, ``bun.conf``: 0.16 mm median, 0.43 mm at the 90th
+percentile, against 0.5 mm spacing), so the tangent-plane rings of nearby points
+disagree and the overlaps end up full of holes (77 loops and 133 components on the ten
+bunny scans). *Consolidation* moves every point along its normal onto the least-squares
+plane of its nearest neighbours (all scans together), which merges the sheets into one.
 """
 
 from __future__ import annotations
@@ -12,11 +20,14 @@ import time
 
 import numpy as np
 from numba import njit
+from scipy.sparse import coo_matrix
+from scipy.sparse.csgraph import connected_components
 from scipy.spatial import cKDTree
 
 from scanmesh import graph_kernels
 from scanmesh.errors import DegenerateInputError, InvalidDataError
 from scanmesh.geometry import Mesh, PointCloud, check_finite, index_dtype, real_points
+from scanmesh.mesh_topology import boundary_loops, face_components
 from scanmesh.normals import orient_by_tree, pca_normals
 from scanmesh.progress import Progress
 from scanmesh.reconstruction.holes import fill_holes
@@ -28,6 +39,19 @@ _MIN_POINTS = 4
 # parts (horse: loops of 44, 39, 21 ... edges at the default 16, 6 boundary edges left at
 # 50, measured); the bunny's unscanned base openings (22-80 edges) get closed too.
 MAX_HOLE_EDGES = 50
+# ten bunny scans (bun.conf, merged): loops / components left with 16, 24, 32, 48
+# neighbours 8/21, 2/13, 1/7, 6/12 (77/133 without); mean vertex displacement 0.1 mm
+CONSOLIDATE_NEIGHBOURS = 24
+# moves are clipped at this many times the median move: ten bunny scans closed at 8 (at
+# 4: two loops of 55 and 75 edges and a handle); the demo blob's farthest vertex from the
+# truth 0.013 (0.058 without a limit, 0.007 without consolidation)
+CONSOLIDATE_LIMIT = 8.0
+# components with fewer faces than this share of all faces are dropped: on merged scans
+# they are bits of a second sheet (1-46 faces next to a 267k-face bunny, within 1.5 mm of it)
+MIN_COMPONENT_SHARE = 1e-3
+# the demo blob's unscanned bottom at 120x120 scans: a 21-edge loop 39 median edges wide
+# (a cap of long faces that smoothing then drags 0.07 off the surface)
+MAX_HOLE_EXTENT = 25.0
 
 
 def reconstruct_surface(
@@ -42,6 +66,9 @@ def reconstruct_surface(
     max_elevation: float = 45.0,
     max_edge_ratio: float = 4.0,
     two_votes: bool = True,
+    consolidate: int | None = None,
+    min_component_share: float = MIN_COMPONENT_SHARE,
+    max_hole_extent: float | None = MAX_HOLE_EXTENT,
 ) -> Mesh:
     """A triangle mesh through the points of ``cloud``, faces CCW seen from outside.
 
@@ -59,12 +86,24 @@ def reconstruct_surface(
     distance to the 6th nearest are ignored (wide gaps are not bridged); ``two_votes``:
     also keep triangles two of their vertices propose; ``max_hole_edges``: boundary loops
     of at most this many edges are filled (``None``: all; filling also closes an open
-    sheet whose border is that short, so lower it for open surfaces).
+    sheet whose border is that short, so lower it for open surfaces), unless wider (largest
+    bounding-box side) than ``max_hole_extent`` median edge lengths (``None``: no limit):
+    an unscanned part, which a fill would cap with long faces.
+
+    ``consolidate``: neighbours of the plane each point is moved onto before
+    triangulating (0: none); default ``None``: :data:`CONSOLIDATE_NEIGHBOURS` when the
+    cloud holds several scans (a ``scan`` attribute with two or more values, as
+    :func:`~scanmesh.reconstruction.merge.merge_scans` writes), else 0.
+    ``min_component_share``: after repair, edge-connected components with fewer faces
+    than this share of all faces are dropped (0: keep all).
 
     The result's vertices are the input points, in order (exact duplicates are kept but
-    left unreferenced); ``normals`` the oriented normals; ``metadata`` counts what each
+    left unreferenced), moved along their normals when consolidated; ``normals`` the
+    oriented normals; ``metadata`` counts what each
     stage did (``faces_3_votes``, ``faces_2_votes``, ``rings_recomputed``,
-    ``faces_dropped_by_repair``, ``holes_filled``, ``open_loops`` sizes,
+    ``faces_dropped_by_repair``, ``components_dropped`` (their face counts),
+    ``consolidated`` (neighbours, 0: not), ``displacement_mean`` and ``displacement_max``
+    (how far consolidation moved the points), ``holes_filled``, ``open_loops`` sizes,
     ``unused_vertices`` (duplicates included), ``duplicates``, ``normals`` source) and
     ``seconds`` per stage.
     """
@@ -75,6 +114,12 @@ def reconstruct_surface(
     check_finite(pts, "reconstruct_surface")
     if min(k, k_normals) < 3 or k_max < k:
         raise ValueError(f"reconstruct_surface needs 3 <= k <= k_max and k_normals >= 3, got k={k}, k_max={k_max}, k_normals={k_normals}")
+    if consolidate is None:
+        consolidate = CONSOLIDATE_NEIGHBOURS if _several_scans(cloud) else 0
+    if consolidate != 0 and consolidate < 3:
+        raise ValueError(f"reconstruct_surface needs consolidate = 0 or >= 3 neighbours, got {consolidate}")
+    if not 0 <= min_component_share < 1:
+        raise ValueError(f"min_component_share must be in [0, 1), got {min_component_share}")
     n_all = len(pts)
     first, inverse = _first_occurrences(pts)
     if len(first) < _MIN_POINTS:
@@ -82,6 +127,15 @@ def reconstruct_surface(
     upts = np.ascontiguousarray(pts[first])
     n = len(upts)
     seconds = {}
+
+    moved = np.zeros(n)
+    if consolidate:
+        t0 = time.perf_counter()
+        with Progress("consolidation", quiet=quiet):
+            before = upts
+            upts = consolidated(upts, consolidate)
+            moved = np.linalg.norm(upts - before, axis=1)
+        seconds["consolidation"] = time.perf_counter() - t0
 
     t0 = time.perf_counter()
     with Progress("neighbours", quiet=quiet):
@@ -107,16 +161,20 @@ def reconstruct_surface(
     t0 = time.perf_counter()
     with Progress("manifold repair", quiet=quiet):
         faces, repair_report = make_manifold(upts, td.faces, priority=_priority(upts, td.faces, td.votes))
+    faces, dropped_components = _without_tiny_components(faces, min_component_share)
     seconds["repair"] = time.perf_counter() - t0
 
     t0 = time.perf_counter()
     with Progress("hole filling", quiet=quiet):
-        faces, holes_report = fill_holes(upts, faces, max_edges=max_hole_edges)
+        n_kept = len(faces)
+        filled, holes_report = fill_holes(upts, faces, max_edges=max_hole_edges)
+        faces, wide = _unfilled_wide(upts, filled, n_kept, max_hole_extent)
     seconds["holes"] = time.perf_counter() - t0
 
     faces = np.asarray(faces)
     out_faces = first[faces].astype(index_dtype(n_all)) if len(faces) else np.empty((0, 3), index_dtype(n_all))
     all_normals = normals[inverse]
+    vertices = upts[inverse] if consolidate else pts
     metadata = {
         "points": n_all,
         "duplicates": n_all - n,
@@ -127,15 +185,81 @@ def reconstruct_surface(
         "rings_recomputed": td.n_recomputed,
         "rings_open": int((~td.rings.closed).sum()),
         "faces_dropped_by_repair": int(repair_report.dropped),
-        "holes_filled": len(holes_report.filled),
-        "faces_added_by_holes": int(holes_report.faces_added),
-        "open_loops": sorted(holes_report.open.tolist(), reverse=True),
+        "components_dropped": dropped_components,
+        "consolidated": int(consolidate),
+        "displacement_mean": float(moved.mean()),
+        "displacement_max": float(moved.max()),
+        "holes_filled": len(holes_report.filled) - len(wide),
+        "faces_added_by_holes": len(faces) - n_kept,
+        "open_loops": sorted(holes_report.open.tolist() + wide, reverse=True),
+        "wide_loops_open": sorted(wide, reverse=True),
         "unused_vertices": int(n_all - len(np.unique(out_faces))) if len(out_faces) else n_all,
         "repair": repair_report.as_dict(),
         "hole_filling": holes_report.as_dict(),
         "seconds": seconds,
     }
-    return Mesh(pts, out_faces, normals=all_normals, metadata=metadata)
+    return Mesh(vertices, out_faces, normals=all_normals, metadata=metadata)
+
+
+def consolidated(points: np.ndarray, k: int) -> np.ndarray:
+    """``points (n, 3) float64`` each moved along its PCA normal onto the least-squares
+    plane of its ``k`` nearest neighbours (itself included): overlapping sheets of
+    slightly misaligned scans become one. A point farther from the plane than half its
+    distance to the ``k``-th neighbour stays (a thin part or a sharp crease, not a second
+    sheet); none moves more than :data:`CONSOLIDATE_LIMIT` times the median move. A new ``(n, 3) float64`` array."""
+    dist, nbr = cKDTree(points).query(points, k=min(k, len(points)), workers=-1)
+    nbr = np.ascontiguousarray(nbr, dtype=np.int64)
+    normals = pca_normals(points, nbr)
+    offset = np.einsum("ij,ij->i", points - points[nbr].mean(axis=1), normals)
+    offset[np.abs(offset) > 0.5 * dist[:, -1]] = 0.0
+    # no point moves more than a few typical offsets: few, far neighbours (a scan's rim)
+    # tilt the plane
+    limit = CONSOLIDATE_LIMIT * float(np.median(np.abs(offset)))
+    np.clip(offset, -limit, limit, out=offset)
+    return points - offset[:, None] * normals
+
+
+def _graph_components(nbr: np.ndarray) -> np.ndarray:
+    """Connected-component label ``(n,) int`` of each point in the neighbour graph ``nbr (n, k)``."""
+    n = len(nbr)
+    rows = np.repeat(np.arange(n), nbr.shape[1])
+    graph = coo_matrix((np.ones(rows.size, np.int8), (rows, nbr.reshape(-1))), shape=(n, n))
+    return connected_components(graph, directed=False)[1]
+
+
+def _unfilled_wide(points, faces, n_kept, extent):
+    """``faces`` (the first ``n_kept`` the mesh's, the rest hole fills) without the fills of
+    loops wider than ``extent`` median edge lengths, and those loops' edge counts."""
+    if extent is None or len(faces) == n_kept:
+        return faces, []
+    mesh_faces = faces[:n_kept]
+    edge = np.median(np.linalg.norm(points[mesh_faces[:, 0]] - points[mesh_faces[:, 1]], axis=1))
+    wide = [loop for loop in boundary_loops(mesh_faces) if np.ptp(points[loop], axis=0).max() > extent * edge]
+    if not wide:
+        return faces, []
+    on_wide = np.zeros(len(points), np.bool_)
+    on_wide[np.concatenate(wide)] = True
+    new = faces[n_kept:]
+    # on a manifold a vertex is on at most one boundary loop, so a fill face's loop is any vertex's
+    keep = ~on_wide[new[:, 0]]
+    filled_wide = [len(loop) for loop in wide if on_wide[loop[0]] and np.isin(new[~keep], loop).any()]
+    return np.concatenate([mesh_faces, new[keep]]), filled_wide
+
+
+def _several_scans(cloud) -> bool:
+    scan = cloud.attributes.get("scan") if isinstance(cloud, PointCloud) else None
+    return scan is not None and len(scan) > 0 and np.min(scan) != np.max(scan)
+
+
+def _without_tiny_components(faces: np.ndarray, share: float) -> tuple[np.ndarray, list[int]]:
+    """``faces`` without the edge-connected components of fewer than ``share`` of all
+    faces, and the face counts of those dropped (largest first)."""
+    if not share or not len(faces):
+        return faces, []
+    label, _ = face_components(faces)
+    size = np.bincount(label)
+    tiny = size < share * len(faces)
+    return faces[~tiny[label]], sorted(size[tiny].tolist(), reverse=True)
 
 
 def _priority(pts: np.ndarray, faces: np.ndarray, votes: np.ndarray) -> np.ndarray:
@@ -183,8 +307,17 @@ def _oriented_normals(pts, nbr, k_normals, given, viewpoints, first):
         normals = pca_normals(pts, np.ascontiguousarray(nbr[:, :k_normals]))
         source = "estimated"
     if viewpoints is not None:
-        vp = viewpoints[first]
-        flip = np.einsum("ij,ij->i", normals, vp - pts) < 0
+        # A scanner sees its grazing points' surface edge-on, so turning each normal towards
+        # its own scanner guesses their side (7.5% wrong on the demo blob's merged scans,
+        # tearing the seams between scans open). The spanning tree carries the signs along
+        # the surface; the scanners vote each component's side, weighted by how squarely
+        # they see it.
+        table = nbr[:, :k_normals]
+        normals = orient_by_tree(pts, normals, table, outward=False)
+        view = viewpoints[first] - pts
+        cos = np.einsum("ij,ij->i", normals, view) / np.maximum(np.linalg.norm(view, axis=1), np.finfo(float).tiny)
+        labels = _graph_components(table)
+        flip = np.bincount(labels, cos)[labels] < 0
         return np.where(flip[:, None], -normals, normals), source + ", towards the scanners"
     return orient_by_tree(pts, normals, nbr[:, :k_normals]), source + ", oriented by spanning tree"
 
