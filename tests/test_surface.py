@@ -7,7 +7,7 @@ from itertools import combinations, pairwise
 
 import numpy as np
 import pytest
-from hypothesis import HealthCheck, given, settings
+from hypothesis import HealthCheck, example, given, settings
 from hypothesis import strategies as st
 from strategies import hard_point_sets
 
@@ -77,16 +77,23 @@ def _check_ring(q2):
     got = [tuple(map(float, r)) for r in ring]
     assert len(set(got)) == len(got)
     assert {q for q in qs if kind[q] == "strict"} <= set(got) <= {q for q in qs if kind[q]}
-    # consecutive members make empty triangles with the origin, turning counter-clockwise
+    # consecutive members make empty triangles with the origin, turning counter-clockwise;
+    # in an open ring two members may lie exactly opposite (all points on one line through
+    # the origin): that wedge of 180 degrees bounds no triangle
     pairs = list(pairwise(got + got[:1] if closed else got))
     for a, c in pairs:
-        assert orient2d((0.0, 0.0), a, c) > 0
+        turn = orient2d((0.0, 0.0), a, c)
+        if not closed and turn == 0:
+            assert a[0] * c[0] + a[1] * c[1] < 0
+            continue
+        assert turn > 0
         assert all(incircle((0.0, 0.0), a, c, q) <= 0 for q in qs)
     return got, closed
 
 
 @settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(hard_point_sets(min_size=3, max_size=12), st.integers(0, 10**6))
+@example(pts=np.array([[1e9, 1e9]] * 3 + [[1e9 + 1.1920928955078125e-07, 1e9], [1e9 - 1.1920928955078125e-07, 1e9]]), pick=0)
 def test_ring_is_the_delaunay_neighbourhood(pts, pick):
     centre = pts[pick % len(pts)]
     _check_ring(pts - centre)
