@@ -98,3 +98,14 @@ def test_nan_points_fail_unless_dropped(tmp_path, capsys):
     out = tmp_path / "clean.ply"
     assert main(["convert", "--drop-invalid", str(f), str(out)]) == 0
     assert len(scanmesh.read(out).points) == 3
+
+
+@pytest.mark.parametrize("kind", ["folder", "missing parent", "file parent"])
+def test_an_unusable_output_path_is_refused_before_any_work(tmp_path, capsys, kind):
+    src = tmp_path / "in.xyz"
+    src.write_text("0 0 0\n1 0 0\n0 1 0\n1 1 1\n")
+    (tmp_path / "dir.ply").mkdir()
+    out = {"folder": tmp_path / "dir.ply", "missing parent": tmp_path / "no" / "x.ply", "file parent": src / "x.ply"}[kind]
+    assert main(["triangulate", str(src), "-o", str(out)]) == 1
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and str(out) in err[0] and "Traceback" not in err[0]

@@ -41,7 +41,7 @@ def run(args) -> int:
     import numpy as np
 
     from ..alignment.multiview import align_scans
-    from ..errors import ScanmeshError
+    from ..errors import InvalidDataError, ScanmeshError
     from ..io.conf import read_conf
     from ..transforms import invert_rigid, rotation_angle_deg
     from .common import check_output, read_input, summary
@@ -63,15 +63,18 @@ def run(args) -> int:
 
     scans = [read_input(args, p) for p in args.scans]
     start = time.perf_counter()
-    result = align_scans(
-        scans,
-        reference=reference,
-        init=init,
-        voxel_size=args.voxel_size,
-        threshold=args.threshold,
-        seed=args.seed,
-        quiet=args.quiet,
-    )
+    try:
+        result = align_scans(
+            scans,
+            reference=reference,
+            init=init,
+            voxel_size=args.voxel_size,
+            threshold=args.threshold,
+            seed=args.seed,
+            quiet=args.quiet,
+        )
+    except ValueError as exc:  # the library's own checks of sizes and tolerances
+        raise InvalidDataError(str(exc), hint="check --voxel-size and --threshold") from None
     seconds = time.perf_counter() - start
     result.write_conf(args.output, names, frame=None if init is None else init[reference])
 

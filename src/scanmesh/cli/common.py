@@ -10,8 +10,15 @@ from ..errors import ScanmeshError
 
 
 def check_output(output: str, inputs: list[str]) -> None:
-    """Refuse to write ``output`` over one of ``inputs`` (same file, through any path)."""
+    """Refuse, before any work, an ``output`` that is a folder, whose folder does not exist,
+    or that is one of ``inputs`` (same file, through any path)."""
     out = Path(output)
+    if out.is_dir():
+        raise ScanmeshError("is a folder, not a file name", path=output, hint="name the file to write")
+    parent = out.resolve().parent
+    if not parent.is_dir():
+        what = f"{parent} is a file, not a folder" if parent.exists() else "the folder to write into does not exist"
+        raise ScanmeshError(what, path=output, hint="write into an existing folder")
     for name in inputs:
         src = Path(name)
         same = out.resolve() == src.resolve()
