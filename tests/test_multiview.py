@@ -173,3 +173,19 @@ def test_all_ten_bunny_scans_from_no_poses(shared_data):
     ours, _ = overlap_distance(scans, result.poses, threshold=0.002)
     stanford, _ = overlap_distance(scans, truth, threshold=0.002)
     assert ours < stanford
+
+
+def test_a_scan_moved_with_its_sensor_pose_is_still_registered(shared_data):
+    # regression: align_scans dropped the scans' viewpoints, so the features of a scan stored
+    # in another frame faced +z instead of its sensor and global registration failed
+    from scanmesh.geometry import PointCloud
+    from scanmesh.transforms import apply_transform
+
+    (a, b), truth = _bunny(shared_data, ["bun000.ply", "bun045.ply"])
+    half_turn = np.diag([1.0, -1.0, -1.0, 1.0])
+    sensor = np.eye(4)
+    sensor[2, 3] = 1.0  # a Stanford scanner looks along -z from in front of the object
+    moved = PointCloud(apply_transform(b.points, half_turn), viewpoint=half_turn @ sensor)
+    result = align_scans([a, moved], quiet=True)
+    err = _errors(result.poses @ np.stack([np.eye(4), half_turn]), truth)
+    assert err[1, 0] < 0.2 and err[1, 1] < 0.3e-3

@@ -196,7 +196,7 @@ def align_scans(
     if not (np.isfinite(threshold) and threshold > 0):
         raise InvalidDataError(f"threshold must be a positive length, got {threshold!r}")
     coarse = max(4.0 * voxel_size, threshold)
-    fine = [_Scan.build(c, voxel_size) for c in clouds]
+    fine = [_Scan.build(c, voxel_size, _viewpoint(s)) for c, s in zip(clouds, scans)]
     timer.lap("downsample")
 
     # Coarse to fine: pairs are found at the coarse distance, then every ICP and pose-graph
@@ -310,14 +310,15 @@ class _Scan:
     tree: cKDTree
 
     @classmethod
-    def build(cls, points: np.ndarray, voxel_size: float) -> _Scan:
+    def build(cls, points: np.ndarray, voxel_size: float, viewpoint: np.ndarray | None = None) -> _Scan:
+        """``viewpoint``: the scan's sensor pose (4x4), kept so the features face the sensor."""
         from ..geometry import PointCloud
 
         down, _ = voxel_down_sample(points, voxel_size)
         if len(down) < 3:
             raise DegenerateInputError(f"a scan has only {len(down)} voxels of size {voxel_size:g}", hint="use a smaller voxel_size")
         tree = cKDTree(down)
-        return cls(PointCloud(down, normals=estimate_normals(down, tree=tree)), tree)
+        return cls(PointCloud(down, normals=estimate_normals(down, tree=tree), viewpoint=viewpoint), tree)
 
     @property
     def points(self) -> np.ndarray:
@@ -484,6 +485,13 @@ def _check_scans(scans) -> list[np.ndarray]:
         check_finite(pts, f"scan {k}")
         out.append(pts)
     return out
+
+
+def _viewpoint(scan) -> np.ndarray | None:
+    """The sensor pose of a PointCloud scan, or None (arrays and meshes carry none)."""
+    from ..geometry import PointCloud
+
+    return scan.viewpoint if isinstance(scan, PointCloud) else None
 
 
 def _median_spacing(clouds: list[np.ndarray]) -> float:
