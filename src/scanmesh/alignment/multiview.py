@@ -488,10 +488,13 @@ def _check_scans(scans) -> list[np.ndarray]:
 
 
 def _viewpoint(scan) -> np.ndarray | None:
-    """The sensor pose of a PointCloud scan, or None (arrays and meshes carry none)."""
+    """The sensor pose of a PointCloud scan, or None: arrays and meshes carry none, and an
+    orthographic scanner (parallel rays along its -z) has no sensor position to face."""
     from ..geometry import PointCloud
 
-    return scan.viewpoint if isinstance(scan, PointCloud) else None
+    if not isinstance(scan, PointCloud) or scan.metadata.get("camera") == "orthographic":
+        return None
+    return scan.viewpoint
 
 
 def _median_spacing(clouds: list[np.ndarray]) -> float:
