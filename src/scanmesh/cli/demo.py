@@ -96,7 +96,7 @@ def run(args) -> int:
     change = smoothed.metadata["smoothing"].get("volume_change")
     volume_change = "n/a (not closed)" if change is None else f"{100 * change:+.3f}%"
     worst_angle, worst_shift = max(e[0] for e in errors), max(e[1] for e in errors)
-    opened = "closed" if q.boundary_loops == 0 else f"{q.boundary_loops} open loops"
+    opened = "closed" if q.closed else f"open where no scanner looked ({q.boundary_loops} boundary loop{'s' if q.boundary_loops != 1 else ''})"
     total = sum(times.values())
     summary(
         args,
