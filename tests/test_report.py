@@ -285,11 +285,11 @@ def test_cli_command_line_is_the_one_to_rerun(tmp_path):
 def test_cli_runs_on_a_file_and_prints_one_summary(tmp_path, capsys):
     scan = tmp_path / "cloud.xyz"
     pts = Blob().sample_surface(400, seed=2)[0]
-    scan.write_text("".join(f"{x!r} {y!r} {z!r}\n" for x, y, z in pts))
+    scan.write_text("".join(f"{x!r} {y!r} {z!r}\n" for x, y, z in pts.tolist()))
     verb, args = _cli([str(scan), "--out", str(tmp_path / "r"), "--quick", "--no-open3d"])
     assert verb.run(args) == 0
     out = capsys.readouterr().out.strip().splitlines()
-    assert len(out) == 1 and "report of 1 datasets" in out[0]
+    assert len(out) == 1 and "report of 1 datasets" in out[0] and "failed" not in out[0]
     assert "`scanmesh report " + str(scan) in (tmp_path / "r" / "report.md").read_text()
 
 
@@ -302,3 +302,12 @@ def test_a_shared_dataset_in_quick_mode(shared_data, tmp_path):
     baseline = next(r for r in result.reconstructions if r.key == "delaunay")
     assert baseline.faces > 30_000 and (tmp_path / baseline.image).is_file()
     assert all(isinstance(result.timings[k]["qhull"], float) for k in ("triangulation", "hull"))
+
+
+def test_cli_fails_when_no_dataset_could_be_measured(tmp_path, capsys):
+    broken = tmp_path / "broken.ply"
+    broken.write_bytes(b"ply\nformat ascii 1.0\nelement vertex 5\nend_header\n1 2\n")
+    verb, args = _cli([str(broken), "--out", str(tmp_path / "r"), "--quick", "--no-open3d"])
+    assert verb.run(args) == 1
+    assert "1 failed" in capsys.readouterr().out
+    assert (tmp_path / "r" / "report.md").is_file()  # the report still says what failed

@@ -53,4 +53,4 @@ def run(args) -> int:
     if failed:
         text += f"; {len(failed)} failed: " + "; ".join(f"{r.name}: {r.error}" for r in failed)
     summary(args, text)
-    return 0
+    return 1 if report.results and len(failed) == len(report.results) else 0  # nothing could be measured

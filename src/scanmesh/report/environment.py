@@ -38,7 +38,7 @@ def package_versions() -> dict[str, str]:
 
 def source_revision() -> str | None:
     """The git commit of the scanmesh sources (with ``+changes`` when the tree is edited), if they are a checkout."""
-    here = Path(__file__).resolve().parent
+    here = Path(__file__).resolve().parents[1]  # the whole package, not only the report's folder
     try:
         commit = subprocess.run(["git", "-C", str(here), "rev-parse", "--short=12", "HEAD"], capture_output=True, text=True, timeout=5, check=False)
         if commit.returncode != 0:
