@@ -32,7 +32,7 @@ from pathlib import Path
 
 import numpy as np
 
-from benchmarks.timing import fmt_time, timed
+from benchmarks.harness import fmt_time, importable, timed, versions
 
 DATA = Path(os.environ.get("SCANMESH_SHARED_DATA", Path(__file__).resolve().parents[1].parent / "shared" / "data"))
 SCANS = DATA / "bunny" / "scans"
@@ -298,19 +298,6 @@ def _compile_time():
     return float(out[0]), float(out[1])
 
 
-def versions() -> str:
-    import numba
-    import scipy
-
-    text = f"numpy {np.__version__}, scipy {scipy.__version__}, numba {numba.__version__}"
-    try:
-        import open3d
-
-        text += f", open3d {open3d.__version__}"
-    except ImportError:
-        text += ", open3d not installed"
-    return text
-
 
 def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
@@ -321,15 +308,10 @@ def main(argv=None):
     if not (SCANS / "bun.conf").is_file():
         print(f"bunny scans not found under {SCANS}", file=sys.stderr)
         return 1
-    try:
-        import open3d  # noqa: F401
-
-        have_o3d = True
-    except ImportError:
-        have_o3d = False
+    have_o3d = importable("open3d")
     repeats = 3 if args.quick else args.repeats
     load = os.getloadavg()
-    print(f"# Pairwise alignment, medians of {repeats}, {time.strftime('%Y-%m-%d')}, {os.cpu_count()} CPUs; {versions()}")
+    print(f"# Pairwise alignment, medians of {repeats}, {time.strftime('%Y-%m-%d')}, {os.cpu_count()} CPUs; {versions('scipy', 'open3d')}")
     print(f"load average at start: {load[0]:.2f} {load[1]:.2f} {load[2]:.2f}\n")
     clouds, poses = _load()
     print("## bun045 -> bun000\n")

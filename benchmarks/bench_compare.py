@@ -21,7 +21,7 @@ import time
 import numpy as np
 
 from .bench_smooth import BUNNY
-from .timing import fmt_time, timed
+from .harness import fmt_time, timed
 
 TRIMESH_POINTS = 10_000
 

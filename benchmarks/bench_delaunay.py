@@ -22,7 +22,7 @@ import time
 
 import numpy as np
 
-from benchmarks.timing import fmt_time, timed
+from benchmarks.harness import fmt_time, importable, timed, versions
 
 SCIPY_TIMEOUT = 60.0
 
@@ -100,19 +100,12 @@ def _timed_scipy_subprocess(P, timeout):
         return float(out.stdout.strip())
 
 
-def _have_triangle():
-    try:
-        import triangle  # noqa: F401
-    except ImportError:
-        return False
-    return True
-
 
 
 
 def _speed_table(repeats, cases):
     rows = []
-    has_tri = _have_triangle()
+    has_tri = importable("triangle")
     for dist, n in cases:
         P = GENERATORS[dist](n)
         _run_ours(_uniform(1000))  # compile / load the cache outside the timings
@@ -203,21 +196,6 @@ def _memory_growth(tool):
     return int(out.stdout) / 2**20
 
 
-def versions(*, scipy: bool) -> str:
-    """The versions of numpy, numba (scipy when asked) and Triangle, for a benchmark's heading."""
-    import numba
-
-    text = f"numpy {np.__version__}, numba {numba.__version__}"
-    if scipy:
-        import scipy as sp
-
-        text += f", scipy {sp.__version__}"
-    if _have_triangle():
-        import triangle
-
-        return text + f", triangle {getattr(triangle, '__version__', 'installed')}"
-    return text + ", triangle not installed (pip install triangle)"
-
 
 def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
@@ -227,12 +205,12 @@ def main(argv=None):
     cases = CASES[:2] + CASES[-1:] if args.quick else CASES
     repeats = 3 if args.quick else args.repeats
 
-    print(f"# Delaunay 2-D, median of {repeats}, {time.strftime('%Y-%m-%d')}, {os.cpu_count()} CPUs; {versions(scipy=True)}\n")
+    print(f"# Delaunay 2-D, median of {repeats}, {time.strftime('%Y-%m-%d')}, {os.cpu_count()} CPUs; {versions('scipy', 'triangle')}\n")
     print(_speed_table(repeats, cases))
     cold, warm = _first_call_times()
     print(f"\nnumba: first call at 10^4 points with an empty cache (compile) {cold:.2f} s; ")
     print(f"first call in a fresh process reusing the on-disk cache {warm:.2f} s (goal < 1 s)\n")
-    if _have_triangle():
+    if importable("triangle"):
         ours, tri = _memory_growth("ours"), _memory_growth("triangle")
         print("| peak memory growth, 10^6 uniform | scanmesh dnc | Triangle | ratio |")
         print("|---|---|---|---|")

@@ -19,8 +19,8 @@ import time
 
 import numpy as np
 
-from benchmarks.bench_delaunay import GENERATORS, _have_triangle, _run_triangle, _uniform, versions
-from benchmarks.timing import fmt_time, timed
+from benchmarks.bench_delaunay import GENERATORS, _run_triangle, _uniform
+from benchmarks.harness import fmt_time, importable, timed, versions
 
 METHODS = ("dnc", "incremental", "layers")
 CASES = [("uniform", 10**5), ("uniform", 10**6), ("grid", 10**6), ("clusters", 10**6)]
@@ -34,7 +34,7 @@ def _runner(method):
 
 def _speed_table(repeats, cases):
     tools = {m: _runner(m) for m in METHODS}
-    if _have_triangle():
+    if importable("triangle"):
         tools["Triangle"] = _run_triangle
     for m in METHODS:
         tools[m](_uniform(1000))  # compile / load the cache outside the timings
@@ -82,7 +82,7 @@ def main(argv=None):
     cases = CASES[:1] if args.quick else CASES
     repeats = 3 if args.quick else args.repeats
 
-    print(f"# Delaunay 2-D methods, median of {repeats}, {time.strftime('%Y-%m-%d')}, {os.cpu_count()} CPUs; {versions(scipy=False)}\n")
+    print(f"# Delaunay 2-D methods, median of {repeats}, {time.strftime('%Y-%m-%d')}, {os.cpu_count()} CPUs; {versions('triangle')}\n")
     print(_speed_table(repeats, cases))
     print("\n| first call at 10^4 points, fresh process | empty cache (compile) | warm cache |")
     print("|---|---|---|")

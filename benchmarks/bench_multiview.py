@@ -30,6 +30,8 @@ from pathlib import Path
 
 import numpy as np
 
+from benchmarks.harness import importable, versions
+
 DATA = Path(os.environ.get("SCANMESH_SHARED_DATA", Path(__file__).resolve().parents[1].parent / "shared" / "data"))
 
 
@@ -127,13 +129,6 @@ def _open3d(scans):
     return np.array([np.asarray(node.pose) for node in graph.nodes]), {}
 
 
-def _have_open3d():
-    try:
-        import open3d  # noqa: F401
-    except ImportError:
-        return False
-    return True
-
 
 def _warm_up() -> float:
     from scanmesh import synthetic
@@ -144,17 +139,6 @@ def _warm_up() -> float:
     align_scans([s.cloud for s in scans], quiet=True)
     return time.perf_counter() - t
 
-
-def versions() -> str:
-    import numba
-    import scipy
-
-    text = f"numpy {np.__version__}, scipy {scipy.__version__}, numba {numba.__version__}"
-    if _have_open3d():
-        import open3d
-
-        text += f", open3d {open3d.__version__}"
-    return text
 
 
 def main(argv=None):
@@ -168,11 +152,11 @@ def main(argv=None):
 
     load = os.getloadavg()[0]
     print(f"# Multi-view alignment, 10 bunny scans from no poses, median of {args.repeats}, {time.strftime('%Y-%m-%d')}, "
-          f"{os.cpu_count()} CPUs, load {load:.1f}; {versions()}\n")
+          f"{os.cpu_count()} CPUs, load {load:.1f}; {versions('scipy', 'open3d')}\n")
     print(f"first scanmesh call (numba compile / cache load, 3 small synthetic scans): {_warm_up():.2f} s\n")
     names, scans, truth = _load()
     tools = {"scanmesh": _ours}
-    if _have_open3d():
+    if importable("open3d"):
         tools["Open3D multiway"] = _open3d
     times = {k: [] for k in tools}
     stages: list[dict] = []

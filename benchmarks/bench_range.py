@@ -30,19 +30,11 @@ from pathlib import Path
 
 import numpy as np
 
-from benchmarks.bench_delaunay import versions
-from benchmarks.timing import fmt_time
+from benchmarks.harness import fmt_time, importable, versions
 
 SCANS = ("bunny/scans/bun000.ply", "kinect_pairwise/capture0001.pcd")
 DATA = Path(os.environ.get("SCANMESH_SHARED_DATA", Path(__file__).resolve().parents[1].parent / "shared" / "data"))
 
-
-def _have_open3d():
-    try:
-        import open3d  # noqa: F401
-    except (ImportError, OSError):
-        return False
-    return True
 
 
 def _plain_input(cloud):
@@ -126,17 +118,12 @@ def main(argv=None):
     parser.add_argument("--repeats", type=int, default=5)
     parser.add_argument("--no-open3d", action="store_true")
     args = parser.parse_args(argv)
-    with_open3d = not args.no_open3d and _have_open3d()
+    with_open3d = not args.no_open3d and importable("open3d")
     if not (DATA / "MANIFEST.md").is_file():
         print(f"bench_range: no shared data at {DATA}; nothing to measure")
         return 0
-    extra = ""
-    if with_open3d:
-        import open3d
-
-        extra = f", open3d {open3d.__version__}"
     print(f"# Range scans, median of {args.repeats}, {time.strftime('%Y-%m-%d')}, {os.cpu_count()} CPUs; "
-          f"{versions(scipy=True)}{extra}; load average {os.getloadavg()[0]:.1f}\n")
+          f"{versions('scipy', 'open3d')}; load average {os.getloadavg()[0]:.1f}\n")
     for path in SCANS:
         print(_table(path, args.repeats, with_open3d) + "\n", flush=True)
     return 0

@@ -33,9 +33,8 @@ from pathlib import Path
 
 import numpy as np
 
-from benchmarks.timing import fmt_time, timed
+from benchmarks.harness import fmt_time, timed, versions
 
-from benchmarks.bench_delaunay import versions
 
 DATA = Path(os.environ.get("SCANMESH_SHARED_DATA", Path(__file__).resolve().parents[1].parent / "shared" / "data"))
 INPUTS = {
@@ -163,7 +162,7 @@ def main(argv=None):
     o3d = _open3d()
     load = os.getloadavg()[0]
     print(f"# Closed-object reconstruction, median of {repeats}, {time.strftime('%Y-%m-%d')}, {os.cpu_count()} CPUs, "
-          f"load {load:.1f}; {versions(scipy=True)}" + (f", open3d {o3d.__version__}" if o3d else ", open3d not installed") + "\n")
+          f"load {load:.1f}; {versions('scipy', 'triangle', 'open3d')}\n")
     reconstruct_surface(_load("bunny")[0][:3000], quiet=True)  # compile outside the timings
     speed, quality = [], []
     for name in names:

@@ -24,7 +24,7 @@ from pathlib import Path
 
 import numpy as np
 
-from benchmarks.timing import fmt_time, timed
+from benchmarks.harness import fmt_time, timed, versions
 
 BUNNY = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "bunny" / "reconstruction" / "bun_zipper.ply"
 
@@ -66,18 +66,6 @@ def _peers(V, F, iterations):
         pass
     return runs
 
-
-def versions() -> str:
-    import numba
-
-    text = f"numpy {np.__version__}, numba {numba.__version__}"
-    for name in ("trimesh", "open3d"):
-        try:
-            module = __import__(name)
-            text += f", {name} {module.__version__}"
-        except ImportError:
-            text += f", {name} not installed"
-    return text
 
 
 def main(argv=None):
@@ -130,7 +118,7 @@ def main(argv=None):
     load = os.getloadavg()[0]
     print(
         f"# Smoothing, bunny {len(V):,} vertices / {len(F):,} faces, median of {args.repeats}, {time.strftime('%Y-%m-%d')}, "
-        f"{os.cpu_count()} CPUs, load {load:.1f}; {versions()}\n"
+        f"{os.cpu_count()} CPUs, load {load:.1f}; {versions('trimesh', 'open3d')}\n"
     )
     print("| run | time | scanmesh taubin / this | volume change: origin | centroid | trimesh .volume |")
     print("|---|---|---|---|---|---|")
