@@ -14,7 +14,7 @@ from hypothesis import strategies as st
 
 from scanmesh import synthetic
 from scanmesh.alignment import Alignment, align
-from scanmesh.alignment.icp import evaluate, information_matrix, kabsch
+from scanmesh.alignment.icp import evaluate, kabsch
 from scanmesh.alignment.voxel import voxel_down_sample
 from scanmesh.errors import DegenerateInputError, InvalidDataError
 from scanmesh.geometry import PointCloud
@@ -268,22 +268,6 @@ def test_voxel_centroids_match_brute_force(seed, n, size):
     perm = rng.permutation(n)
     again, _ = voxel_down_sample(pts[perm], size)
     np.testing.assert_allclose(np.sort(again, axis=0), np.sort(centroids, axis=0), atol=1e-9)
-
-
-def test_information_matrix_is_the_sum_of_jacobian_products():
-    rng = np.random.default_rng(2)
-    tgt = rng.normal(size=(200, 3))
-    src = tgt + 1e-3 * rng.normal(size=(200, 3))
-    info = information_matrix(src, tgt, np.eye(4), 0.01)
-    expected = np.zeros((6, 6))
-    from scipy.spatial import cKDTree
-
-    d, j = cKDTree(tgt).query(src)
-    for q in tgt[j[d < 0.01]]:
-        x, y, z = q
-        J = np.array([[0, z, -y, 1, 0, 0], [-z, 0, x, 0, 1, 0], [y, -x, 0, 0, 0, 1]], dtype=float)
-        expected += J.T @ J
-    np.testing.assert_allclose(info, expected, atol=1e-9)
 
 
 # --- real data ---------------------------------------------------------------------------

@@ -17,6 +17,7 @@ import time
 import numpy as np
 from numba import njit
 from scipy.spatial import cKDTree
+from scipy.spatial.transform import Rotation
 
 from ..errors import DegenerateInputError
 from ..geometry import Mesh, PointCloud, check_finite, real_points
@@ -171,38 +172,6 @@ def evaluate(source, target, transform, threshold: float) -> tuple[float, float]
     ok = np.isfinite(d)
     count = int(ok.sum())
     return count / len(src), float(np.sqrt(np.mean(d[ok] ** 2))) if count else 0.0
-
-
-def information_matrix(source, target, transform, threshold: float) -> np.ndarray:
-    """``(6, 6) float64`` information matrix of a registered pair, for pose graphs.
-
-    Over the source points with a target point within ``threshold`` after
-    ``transform``: the sum of ``J.T @ J`` with ``J = [[0, z, -y, 1, 0, 0], [-z, 0, x, 0, 1, 0],
-    [y, -x, 0, 0, 0, 1]]`` at each corresponding target point ``(x, y, z)``, i.e. the
-    Gauss–Newton matrix of point-to-point residuals for a small target-frame motion with
-    parameters (rotation vector, translation) — Open3D's convention.
-    """
-    src, _ = cloud_arrays(source, "source", caller="information_matrix")
-    tgt, _ = cloud_arrays(target, "target", caller="information_matrix")
-    T = initial_transform(transform)
-    d, j = point_tree(tgt).query(src @ T[:3, :3].T + T[:3, 3], distance_upper_bound=threshold, workers=query_workers(len(src)))
-    q = tgt[j[np.isfinite(d)]]
-    x, y, z = q[:, 0], q[:, 1], q[:, 2]
-    info = np.zeros((6, 6))
-    # sum over points of J^T J, written out: J = [-[q]x | I]
-    info[:3, :3] = np.array(
-        [
-            [np.sum(y * y + z * z), -np.sum(x * y), -np.sum(x * z)],
-            [-np.sum(x * y), np.sum(x * x + z * z), -np.sum(y * z)],
-            [-np.sum(x * z), -np.sum(y * z), np.sum(x * x + y * y)],
-        ]
-    )
-    s = q.sum(axis=0)
-    cross = np.array([[0.0, -s[2], s[1]], [s[2], 0.0, -s[0]], [-s[1], s[0], 0.0]])
-    info[:3, 3:] = cross
-    info[3:, :3] = cross.T
-    info[3:, 3:] = len(q) * np.eye(3)
-    return info
 
 
 def kabsch(source_points, target_points) -> np.ndarray:
@@ -369,15 +338,6 @@ def _plane_system(p, q, n, point_weight=0.0):
     return H, g, c, L
 
 
-def _rodrigues(w: np.ndarray) -> np.ndarray:
-    angle = float(np.linalg.norm(w))
-    if angle == 0.0:
-        return np.eye(3)
-    k = w / angle
-    K = np.array([[0.0, -k[2], k[1]], [k[2], 0.0, -k[0]], [-k[1], k[0], 0.0]])
-    return np.eye(3) + math.sin(angle) * K + (1.0 - math.cos(angle)) * (K @ K)
-
-
 def _plane_step(H, g, c, L):
     """(pose update (4, 4), its rotation angle, its translation at the centroid) solving the
     normalized system, not moving along directions whose eigenvalue is below
@@ -386,7 +346,7 @@ def _plane_step(H, g, c, L):
     keep = vals > DEGENERACY_RATIO * vals[-1]
     x = vecs[:, keep] @ ((vecs[:, keep].T @ g) / vals[keep])
     w = x[:3] / L
-    R = _rodrigues(w)
+    R = Rotation.from_rotvec(w).as_matrix()
     step = np.eye(4)
     step[:3, :3] = R
     step[:3, 3] = c + x[3:] - R @ c
