@@ -46,8 +46,6 @@ def _errors(T, truth):
     return rotation_angle_deg(invert_rigid(truth) @ T), float(np.linalg.norm(T[:3, 3] - truth[:3, 3])) * 1e3
 
 
-
-
 # --- pipelines: each takes (source points, target points), returns a 4x4 -----------------
 
 
@@ -131,8 +129,6 @@ PIPELINES = [
     ("Open3D ICP point-to-plane, identity, 2 mm voxels", o3d_icp_2mm),
     ("Open3D FPFH+RANSAC 5 mm + ICP 2 mm voxels", o3d_global),
 ]
-
-
 
 
 def _load():
@@ -296,7 +292,6 @@ def _compile_time():
             check=True,
         ).stdout.split()
     return float(out[0]), float(out[1])
-
 
 
 def main(argv=None):

@@ -77,8 +77,6 @@ def _run_scipy(P):
     return Delaunay(P)
 
 
-
-
 _SUBPROCESS_SCIPY = """
 import sys, time, numpy as np
 from scipy.spatial import Delaunay
@@ -98,9 +96,6 @@ def _timed_scipy_subprocess(P, timeout):
         except subprocess.TimeoutExpired:
             return None
         return float(out.stdout.strip())
-
-
-
 
 
 def _speed_table(repeats, cases):
@@ -194,7 +189,6 @@ print(status('VmHWM') - before)
 def _memory_growth(tool):
     out = subprocess.run([sys.executable, "-c", _MEMORY, tool], capture_output=True, text=True, check=True)
     return int(out.stdout) / 2**20
-
 
 
 def main(argv=None):

@@ -129,7 +129,6 @@ def _open3d(scans):
     return np.array([np.asarray(node.pose) for node in graph.nodes]), {}
 
 
-
 def _warm_up() -> float:
     from scanmesh import synthetic
     from scanmesh.alignment.multiview import align_scans
@@ -138,7 +137,6 @@ def _warm_up() -> float:
     t = time.perf_counter()
     align_scans([s.cloud for s in scans], quiet=True)
     return time.perf_counter() - t
-
 
 
 def main(argv=None):

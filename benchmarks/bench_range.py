@@ -36,7 +36,6 @@ SCANS = ("bunny/scans/bun000.ply", "kinect_pairwise/capture0001.pcd")
 DATA = Path(os.environ.get("SCANMESH_SHARED_DATA", Path(__file__).resolve().parents[1].parent / "shared" / "data"))
 
 
-
 def _plain_input(cloud):
     from scanmesh.reconstruction.range_scan import view_frame
 

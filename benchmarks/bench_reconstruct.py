@@ -92,21 +92,18 @@ def _as_mesh(o3d_mesh):
     return Mesh(np.asarray(o3d_mesh.vertices), np.asarray(o3d_mesh.triangles))
 
 
-
-
 def _quality(mesh, ref):
-    from scanmesh import mesh_topology as mt
-    from scanmesh.metrics import compare
+    from scanmesh.metrics import compare, quality
 
-    f, n = np.asarray(mesh.faces), len(mesh.vertices)
-    c = compare(mesh, ref).as_dict()
+    q, c = quality(mesh), compare(mesh, ref).as_dict()
     return {
-        "faces": len(f),
-        "faces_vs_ref": len(f) / len(ref.faces) - 1,
-        "boundary": len(mt.boundary_edges(f)),
-        "nm_edges": len(mt.nonmanifold_edges(f)),
-        "nm_vertices": len(mt.nonmanifold_vertices(f, n)),
+        "faces": q.faces,
+        "faces_vs_ref": q.faces / len(ref.faces) - 1,
+        "boundary": q.boundary_edges,
+        "nm_edges": q.nonmanifold_edges,
+        "nm_vertices": q.nonmanifold_vertices,
         "recovered": c["recovered_delaunay_share"],
+        "recovered_all": c["recovered_share"],
         "hausdorff": c["hausdorff_pct"],
         "mean_to": c["mean_to_reference_pct"],
         "mean_from": c["mean_from_reference_pct"],
@@ -115,8 +112,6 @@ def _quality(mesh, ref):
 
 def _median(ts):
     return float(np.median(ts)) if ts else None
-
-
 
 
 _FIRST_CALL = """
@@ -206,11 +201,11 @@ def main(argv=None):
         r1 = f"{a / b:.2f}x" if b else "—"
         r2 = f"{c / d:.2f}x" if d else "—"
         print(f"| {name} | {n:,} | {fmt_time(a)} | {fmt_time(b)} | {r1} | {fmt_time(c)} | {fmt_time(d)} | {r2} |")
-    print("\n| input | method | faces (vs ref) | boundary edges | non-manifold edges / vertices | Delaunay-recoverable recovered | Hausdorff | mean to / from ref |")
-    print("|---|---|---|---|---|---|---|---|")
+    print("\n| input | method | faces (vs ref) | boundary edges | non-manifold edges / vertices | Delaunay-recoverable recovered | all reference faces recovered | Hausdorff | mean to / from ref |")
+    print("|---|---|---|---|---|---|---|---|---|")
     for name, method, q in quality:
-        rec = "—" if q["recovered"] is None else f"{100 * q['recovered']:.2f}%"
-        print(f"| {name} | {method} | {q['faces']:,} ({100 * q['faces_vs_ref']:+.2f}%) | {q['boundary']} | {q['nm_edges']} / {q['nm_vertices']} | {rec} | "
+        rec, rec_all = ("—" if x is None else f"{100 * x:.2f}%" for x in (q["recovered"], q["recovered_all"]))
+        print(f"| {name} | {method} | {q['faces']:,} ({100 * q['faces_vs_ref']:+.2f}%) | {q['boundary']} | {q['nm_edges']} / {q['nm_vertices']} | {rec} | {rec_all} | "
               f"{q['hausdorff']:.3f}% | {q['mean_to']:.5f}% / {q['mean_from']:.5f}% |")
     cold, warm = _first_call_times()
     print(f"\nnumba: first call (5k-point sphere) with an empty cache (compile) {cold:.1f} s; fresh process, warm cache {warm:.2f} s")

@@ -29,10 +29,6 @@ from benchmarks.harness import fmt_time, timed, versions
 BUNNY = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "bunny" / "reconstruction" / "bun_zipper.ply"
 
 
-
-
-
-
 def _peers(V, F, iterations):
     """name -> zero-argument callable returning smoothed vertices (n, 3), for the peers installed."""
     runs = {}
@@ -65,7 +61,6 @@ def _peers(V, F, iterations):
     except ImportError:  # or libusb missing
         pass
     return runs
-
 
 
 def main(argv=None):
