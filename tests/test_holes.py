@@ -32,6 +32,15 @@ def _check_filled(verts, faces, out, report, max_edges):
     assert mt.euler_characteristic(out, n) == mt.euler_characteristic(faces, n) + len(report.filled)
     left = sorted(len(loop) for loop in mt.boundary_loops(out))
     assert left == sorted(report.open.tolist())
+    # filled_vertices: the filled loops of the input, in order, each closed by its own k - 2 new faces
+    before = {tuple(np.roll(loop, -int(np.argmin(loop)))) for loop in mt.boundary_loops(faces)}
+    starts = np.concatenate([[0], np.cumsum(report.filled)]).astype(int)
+    assert len(report.filled_vertices) == starts[-1]
+    firsts = np.concatenate([[0], np.cumsum(report.filled - 2)]).astype(int)
+    for j in range(len(report.filled)):
+        loop = report.filled_vertices[starts[j] : starts[j + 1]]
+        assert tuple(np.roll(loop, -int(np.argmin(loop)))) in before
+        assert set(new[firsts[j] : firsts[j + 1]].ravel()) == set(loop.tolist())
     assert sum(1 for k in left if k <= max_edges) == report.blocked
 
 

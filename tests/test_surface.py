@@ -366,3 +366,13 @@ def test_ten_bunny_scans_make_one_closed_surface(shared_data):
     reference = scanmesh.read(shared_data / "bunny" / "reconstruction" / "bun_zipper.ply")
     result = scanmesh.compare(mesh, reference, samples=20_000)
     assert result.mean_to_reference < 0.15e-3 and result.mean_from_reference < 0.15e-3  # measured 0.070, 0.060 mm
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.lists(st.lists(st.floats(-1e3, 1e3), min_size=1, max_size=9), min_size=1, max_size=12))
+def test_segment_medians_are_numpys(segments):
+    from scanmesh.reconstruction.surface import _segment_medians
+
+    values = np.concatenate([np.array(s, dtype=np.float64) for s in segments])
+    sizes = np.array([len(s) for s in segments])
+    np.testing.assert_array_equal(_segment_medians(values, sizes), [np.median(s) for s in segments])

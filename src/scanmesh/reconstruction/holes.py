@@ -50,7 +50,10 @@ _DEGENERATE_COST = 3.0  # a zero-area new face: worse than any real fold (costs 
 class HoleReport:
     """What :func:`fill_holes` did.
 
-    - ``filled (h,) int64``: edge counts of the loops filled;
+    - ``filled (h,) int64``: edge counts of the loops filled, in the order their faces were
+      appended (loop ``j`` got ``filled[j] - 2`` faces);
+    - ``filled_vertices (filled.sum(),) int64``: those loops' vertices, loop after loop
+      (loop ``j`` is the slice from ``filled[:j].sum()``, in boundary order);
     - ``open (o,) int64``: edge counts of the loops left open;
     - ``blocked``: how many of those have at most ``max_edges`` edges but no triangulation
       that keeps the mesh manifold (every one needs an edge the mesh has, or the loop is a
@@ -60,6 +63,7 @@ class HoleReport:
     """
 
     filled: np.ndarray
+    filled_vertices: np.ndarray
     open: np.ndarray
     blocked: int
     faces_added: int
@@ -320,7 +324,8 @@ def fill_holes(vertices, faces, *, max_edges: int | None = DEFAULT_MAX_EDGES) ->
     extra, status = _fill_loops(verts, arr, flat, offsets, limit, DP_LIMIT, face_of_tail, adj_ptr, adj)
     sizes = np.diff(offsets)
     out = np.concatenate([arr, extra]).astype(index_dtype(n))
-    report = HoleReport(sizes[status == 1], sizes[status != 1], int((status < 0).sum()), len(extra), limit if max_edges is not None else -1)
+    done = status == 1
+    report = HoleReport(sizes[done], flat[np.repeat(done, sizes)], sizes[~done], int((status < 0).sum()), len(extra), limit if max_edges is not None else -1)
     return out, report
 
 

@@ -27,7 +27,7 @@ from scipy.spatial import cKDTree
 from scanmesh import graph_kernels
 from scanmesh.errors import DegenerateInputError, InvalidDataError
 from scanmesh.geometry import Mesh, PointCloud, check_finite, index_dtype, real_points
-from scanmesh.mesh_topology import boundary_loops, face_components
+from scanmesh.mesh_topology import face_components
 from scanmesh.normals import orient_by_tree, pca_normals
 from scanmesh.progress import Progress
 from scanmesh.reconstruction.holes import fill_holes
@@ -181,7 +181,7 @@ def reconstruct_surface(
     with Progress("hole filling", quiet=quiet):
         n_kept = len(faces)
         filled, holes_report = fill_holes(upts, faces, max_edges=max_hole_edges)
-        faces, unscanned = _unscanned_left_open(upts, filled, n_kept, tree, spacing, max_hole_extent, max_cap_gap)
+        faces, unscanned = _unscanned_left_open(upts, filled, n_kept, holes_report, tree, spacing, max_hole_extent, max_cap_gap)
     seconds["holes"] = time.perf_counter() - t0
 
     faces = np.asarray(faces)
@@ -240,33 +240,42 @@ def _graph_components(nbr: np.ndarray) -> np.ndarray:
     return connected_components(graph, directed=False)[1]
 
 
-def _unscanned_left_open(points, faces, n_kept, tree, spacing, extent, gap):
-    """``faces`` (the first ``n_kept`` the mesh's, the rest hole fills) without the fills
-    of unscanned parts, and those loops' edge counts (largest first). A loop is unscanned
-    when it is wider (largest bounding-box side) than ``extent`` median edge lengths, or
-    when a face of its fill has its centroid farther than ``gap`` times the loop's median
-    ``spacing (n,)`` from every point of ``tree``; ``None`` turns a test off."""
+def _unscanned_left_open(points, faces, n_kept, report, tree, spacing, extent, gap):
+    """``faces`` (the first ``n_kept`` the mesh's, the rest the fills :func:`fill_holes`
+    described in ``report``) without the fills of unscanned parts, and those loops' edge
+    counts (largest first). A loop is unscanned when it is wider (largest bounding-box
+    side) than ``extent`` median edge lengths, or when a face of its fill has its centroid
+    farther than ``gap`` times the loop's median ``spacing (n,)`` from every point of
+    ``tree``; ``None`` turns a test off."""
+    sizes = report.filled
     if len(faces) == n_kept or (extent is None and gap is None):
         return faces, []
     mesh_faces, new = faces[:n_kept], faces[n_kept:]
-    loops = boundary_loops(mesh_faces)
-    loop_of = np.full(len(points), -1, np.int64)
-    for i, loop in enumerate(loops):
-        loop_of[loop] = i
-    # on a manifold a vertex is on at most one boundary loop, so a fill face's loop is any vertex's
-    owner = loop_of[new[:, 0]]
-    unscanned = np.zeros(len(loops), np.bool_)
+    starts = np.concatenate([[0], np.cumsum(sizes)[:-1]])
+    verts = report.filled_vertices
+    owner = np.repeat(np.arange(len(sizes)), sizes - 2)  # loop j got sizes[j] - 2 faces, in order
+    unscanned = np.zeros(len(sizes), np.bool_)
     if extent is not None:
         edge = np.median(np.linalg.norm(points[mesh_faces[:, 0]] - points[mesh_faces[:, 1]], axis=1))
-        unscanned |= np.array([np.ptp(points[loop], axis=0).max() > extent * edge for loop in loops], np.bool_)
+        at = points[verts]
+        width = np.maximum.reduceat(at, starts) - np.minimum.reduceat(at, starts)
+        unscanned |= width.max(axis=1) > extent * edge
     if gap is not None:
-        scale = np.array([np.median(spacing[loop]) for loop in loops])
-        widest = np.zeros(len(loops))
+        scale = _segment_medians(spacing[verts], sizes)
+        widest = np.zeros(len(sizes))
         np.maximum.at(widest, owner, tree.query(points[new].mean(axis=1))[0] / scale[owner])
         unscanned |= widest > gap
-    unscanned &= np.bincount(owner, minlength=len(loops)) > 0
     kept = np.concatenate([mesh_faces, new[~unscanned[owner]]])
-    return kept, sorted((len(loops[i]) for i in np.flatnonzero(unscanned)), reverse=True)
+    return kept, sorted(sizes[unscanned].tolist(), reverse=True)
+
+
+def _segment_medians(values: np.ndarray, sizes: np.ndarray) -> np.ndarray:
+    """``np.median`` of each consecutive segment of ``values``, segment ``j`` of ``sizes[j] >= 1``
+    entries: ``(len(sizes),) float64``."""
+    segment = np.repeat(np.arange(len(sizes)), sizes)
+    ordered = values[np.lexsort((values, segment))]
+    starts = np.concatenate([[0], np.cumsum(sizes)[:-1]])
+    return 0.5 * (ordered[starts + (sizes - 1) // 2] + ordered[starts + sizes // 2])
 
 
 def _several_scans(cloud) -> bool:

@@ -35,7 +35,6 @@ on one.
 
 from __future__ import annotations
 
-from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 
 import numpy as np
@@ -45,6 +44,7 @@ from scipy.spatial import cKDTree
 from scanmesh.geometry import index_dtype, real_points
 from scanmesh.predicates import incircle_xy, orient2d_xy
 from scanmesh.reconstruction.repair import longest_edges_squared, stable_argsort
+from scanmesh.row_threads import query_workers, split_rows
 
 # Gopi's normal filter. Horse / bunny / dragon vertices, Hausdorff % of the diagonal and
 # boundary edges, at 60 degrees: 0.87 / 1.46 / 4.79 and 0 / 26 / 275; at 90: 0.53 / 1.40 /
@@ -53,7 +53,6 @@ MAX_NORMAL_ANGLE = 90.0
 _HASH = 0x5851F42D4C957F2D  # odd 63-bit multiplier (Knuth's MMIX LCG) for the edge hash
 _DONE = np.iinfo(np.int64).max
 _REFINE_NEIGHBOURS = 7  # a gap point and its 6 nearest get new rings in the refinement pass
-_SPLIT_MIN = 4096  # rows (or tree queries) below which a second thread costs more than it saves
 
 
 @dataclass(frozen=True)
@@ -133,18 +132,19 @@ def tangent_delaunay(
     spacing = np.linalg.norm(points[nbr[:, min(6, k0 - 1)]] - points, axis=1)
     radius = max_edge_ratio * spacing
 
+    wide = _WideNeighbours(tree, points, min(k_max + 1, n))
+
     def rings_of(rows, nrm, nbr_rows):
         """Rings of ``rows``, recomputing the uncertified ones with more neighbours."""
         rings = delaunay_rings(points, nrm, rows, nbr_rows, radius[rows], cos_normal=cos_normal, tan_elevation=tan_elev)
         redone = 0
         kk = k0
-        while kk < min(k_max + 1, n) and not rings.certified.all():
-            kk = min(2 * (kk - 1) + 1, k_max + 1, n)
+        while kk < wide.k and not rings.certified.all():
+            kk = min(2 * (kk - 1) + 1, wide.k)
             redo = np.flatnonzero(~rings.certified)
             redone += len(redo)
-            _, more = tree.query(points[rows[redo]], k=kk, workers=_workers(len(redo)))
             again = delaunay_rings(
-                points, nrm, rows[redo], np.ascontiguousarray(more, dtype=np.int64), radius[rows[redo]],
+                points, nrm, rows[redo], wide.of(rows[redo], kk), radius[rows[redo]],
                 cos_normal=cos_normal, tan_elevation=tan_elev,
             )
             rings = _splice(rings, redo, again)
@@ -176,25 +176,25 @@ def tangent_delaunay(
     )
 
 
-def _split_rows(kernel, s, *args):
-    """``kernel(*args, lo, hi)`` over rows ``0 .. s - 1``, the second half on a second thread
-    (a second core, when one is free; the kernels release the GIL). Rows are independent, so
-    the result does not depend on the split. Threads, not numba's prange: OpenMP's workers
-    spin after each parallel region, which on a loaded machine measured slower than serial;
-    a thread that is not scheduled here only makes the call as slow as serial."""
-    if s < _SPLIT_MIN:
-        kernel(*args, 0, s)
-        return
-    with ThreadPoolExecutor(1) as pool:
-        pending = pool.submit(kernel, *args, s // 2, s)
-        kernel(*args, 0, s // 2)
-        pending.result()
+class _WideNeighbours:
+    """The ``k`` nearest of the points whose rings need more neighbours, each queried once:
+    the rings left uncertified by the first pass mostly stay so through the refinement pass
+    (dragon_res4: 569 and 557 rows, 381 of them the same), and one query of all ``k`` costs
+    less than one per doubling (cKDTree: 3.6 ms for 569 rows at 33 plus 4.4 ms for 395 at 65)."""
 
+    def __init__(self, tree, points: np.ndarray, k: int):
+        self.tree, self.points, self.k = tree, points, k
+        self.slot = np.full(len(points), -1, np.int64)
+        self.table = np.empty((0, k), np.int64)
 
-def _workers(queries: int) -> int:
-    """cKDTree ``workers`` for a batch of queries: on a few hundred points starting a second
-    thread costs more than it saves (273 points, 33 neighbours: 1.3 ms on one, 2.6 ms on two)."""
-    return -1 if queries >= _SPLIT_MIN else 1
+    def of(self, rows: np.ndarray, kk: int) -> np.ndarray:
+        """``(len(rows), kk) int64``: the ``kk <= k`` nearest of each of ``rows`` (itself first)."""
+        missing = np.unique(rows[self.slot[rows] < 0])
+        if len(missing):
+            _, more = self.tree.query(self.points[missing], k=self.k, workers=query_workers(len(missing)))
+            self.slot[missing] = len(self.table) + np.arange(len(missing))
+            self.table = np.concatenate([self.table, more.astype(np.int64).reshape(len(missing), self.k)])
+        return np.ascontiguousarray(self.table[self.slot[rows], :kk])
 
 
 def _splice(rings: Rings, rows: np.ndarray, part: Rings) -> Rings:
@@ -273,7 +273,7 @@ def delaunay_rings(points, normals, rows, nbr, radius=None, *, cos_normal: float
     closed = np.zeros(s, np.bool_)
     certified = np.zeros(s, np.bool_)
     radius = np.asarray(radius, dtype=np.float64)
-    _split_rows(_rings_kernel, s, points, normals, rows, nbr, radius, cos_normal, tan_elevation, members, length, closed, certified)
+    split_rows(_rings_kernel, s, points, normals, rows, nbr, radius, cos_normal, tan_elevation, members, length, closed, certified)
     return Rings(members, length, closed, certified)
 
 
@@ -547,7 +547,7 @@ def _pair_votes(rings, rows, code=None):
     out = np.zeros(rings.members.shape, np.int8)
     if code is not None:
         out[:, : code.shape[1]] = code
-    _split_rows(_votes_of_pairs, len(rows), rings.members, rings.length, rings.closed, rows, out)
+    split_rows(_votes_of_pairs, len(rows), rings.members, rings.length, rings.closed, rows, out)
     return out
 
 

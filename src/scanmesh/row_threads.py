@@ -1,0 +1,34 @@
+"""Row-parallel kernels on two threads: half the rows each, the same result as on one.
+
+Threads, not numba's ``prange``: OpenMP's workers spin after each parallel region, which
+on a loaded machine measured slower than serial; a thread that is not scheduled here
+only makes the call as slow as serial.
+"""
+
+from __future__ import annotations
+
+from concurrent.futures import ThreadPoolExecutor
+
+# rows (or tree queries) below which a second thread costs more than it saves (273
+# points, 33 neighbours from a cKDTree: 1.3 ms on one thread, 2.6 ms on two)
+SPLIT_MIN = 4096
+
+
+def split_rows(kernel, s: int, *args) -> None:
+    """``kernel(*args, lo, hi)`` over rows ``0 .. s - 1``, the second half on a second thread
+    (a second core, when one is free; ``kernel`` must release the GIL, e.g. an
+    ``njit(nogil=True)`` function). Rows must be independent: each call writes only the
+    output rows ``lo .. hi - 1``, so the result does not depend on the split."""
+    if s < SPLIT_MIN:
+        kernel(*args, 0, s)
+        return
+    with ThreadPoolExecutor(1) as pool:
+        pending = pool.submit(kernel, *args, s // 2, s)
+        kernel(*args, 0, s // 2)
+        pending.result()
+
+
+def query_workers(queries: int) -> int:
+    """cKDTree ``workers`` for a batch of ``queries`` points: all cores from
+    :data:`SPLIT_MIN` on, else one."""
+    return -1 if queries >= SPLIT_MIN else 1
