@@ -22,11 +22,11 @@ import numpy as np
 from numba import njit
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
-from scipy.spatial import cKDTree
 
 from scanmesh import graph_kernels
 from scanmesh.errors import DegenerateInputError, InvalidDataError
 from scanmesh.geometry import Mesh, PointCloud, check_finite, index_dtype, real_points
+from scanmesh.grid_neighbours import PointIndex
 from scanmesh.mesh_topology import face_components
 from scanmesh.normals import orient_by_tree, pca_normals
 from scanmesh.progress import Progress
@@ -151,7 +151,7 @@ def reconstruct_surface(
 
     t0 = time.perf_counter()
     with Progress("neighbours", quiet=quiet):
-        tree = cKDTree(upts)
+        tree = PointIndex(upts)
         dist, nbr = tree.query(upts, k=min(max(k, k_normals) + 1, n), workers=-1)
         nbr = np.ascontiguousarray(nbr, dtype=np.int64)
         spacing = dist[:, 1:_SPACING_NEIGHBOURS + 1].mean(axis=1)
@@ -206,7 +206,7 @@ def reconstruct_surface(
         "faces_added_by_holes": len(faces) - n_kept,
         "open_loops": sorted(holes_report.open.tolist() + unscanned, reverse=True),
         "unscanned_loops_open": unscanned,
-        "unused_vertices": int(n_all - len(np.unique(out_faces))) if len(out_faces) else n_all,
+        "unused_vertices": int(n_all - np.count_nonzero(np.bincount(out_faces.ravel(), minlength=n_all))),
         "repair": repair_report.as_dict(),
         "hole_filling": holes_report.as_dict(),
         "seconds": seconds,
@@ -220,7 +220,7 @@ def consolidated(points: np.ndarray, k: int) -> np.ndarray:
     slightly misaligned scans become one. A point farther from the plane than half its
     distance to the ``k``-th neighbour stays (a thin part or a sharp crease, not a second
     sheet); none moves more than :data:`CONSOLIDATE_LIMIT` times the median move. A new ``(n, 3) float64`` array."""
-    dist, nbr = cKDTree(points).query(points, k=min(k, len(points)), workers=-1)
+    dist, nbr = PointIndex(points).query(points, k=min(k, len(points)), workers=-1)
     nbr = np.ascontiguousarray(nbr, dtype=np.int64)
     normals = pca_normals(points, nbr)
     offset = np.einsum("ij,ij->i", points - points[nbr].mean(axis=1), normals)
@@ -374,7 +374,7 @@ def _sign_conflicts(normals, nbr):
 def _first_occurrences(pts: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Indices of the first occurrence of each distinct point (ascending) and, for every
     point, the position of its first occurrence in that list."""
-    rep = graph_kernels.first_occurrences(pts, np.argsort(pts[:, 0], kind="stable"))
+    rep = graph_kernels.first_occurrences(pts, np.argsort(pts[:, 0]))
     is_first = rep == np.arange(len(pts))
     rank = np.cumsum(is_first) - 1
     return np.flatnonzero(is_first), rank[rep]

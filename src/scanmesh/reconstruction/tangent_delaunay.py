@@ -42,6 +42,7 @@ from numba import njit
 from scipy.spatial import cKDTree
 
 from scanmesh.geometry import index_dtype, real_points
+from scanmesh.grid_neighbours import PointIndex
 from scanmesh.predicates import incircle_xy, orient2d_xy
 from scanmesh.reconstruction.repair import longest_edges_squared, stable_argsort
 from scanmesh.row_threads import query_workers, split_rows
@@ -95,7 +96,7 @@ def tangent_delaunay(
     *,
     k: int = 16,
     k_max: int = 64,
-    tree: cKDTree | None = None,
+    tree: cKDTree | PointIndex | None = None,
     nbr: np.ndarray | None = None,
     max_normal_angle: float = MAX_NORMAL_ANGLE,
     max_elevation: float = 45.0,
@@ -106,8 +107,8 @@ def tangent_delaunay(
     """Triangles of the localized tangent-plane Delaunay triangulation of ``points (n, 3) float64``.
 
     ``normals (n, 3)`` must be unit and consistently oriented. ``k`` neighbours are examined
-    first (``nbr (n, >=k) int64`` reuses a ``cKDTree.query`` table, ``tree`` a tree built on
-    ``points``); uncertified rings are recomputed with twice as many, up to ``k_max``.
+    first (``nbr (n, >=k) int64`` reuses a ``query`` table, ``tree`` a
+    :class:`~scanmesh.grid_neighbours.PointIndex` or cKDTree built on ``points``); uncertified rings are recomputed with twice as many, up to ``k_max``.
     Angles in degrees. Neighbours farther than ``max_edge_ratio`` times the distance to
     the point's 6th nearest neighbour are ignored (so rings stay open at real holes
     instead of bridging them). ``two_votes`` adds the triangles two vertices agree on.
@@ -122,7 +123,7 @@ def tangent_delaunay(
     if k < 2 or k_max < k:
         raise ValueError(f"tangent_delaunay needs 2 <= k <= k_max, got k={k}, k_max={k_max}")
     if tree is None:
-        tree = cKDTree(points)
+        tree = PointIndex(points)
     k0 = min(k + 1, n)
     if nbr is None or nbr.shape[1] < k0:
         _, nbr = tree.query(points, k=k0, workers=-1)
