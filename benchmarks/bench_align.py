@@ -26,15 +26,13 @@ import functools
 import itertools
 import math
 import os
-import subprocess
 import sys
-import tempfile
 import time
 from pathlib import Path
 
 import numpy as np
 
-from benchmarks.harness import fmt_time, importable, timed, versions
+from benchmarks.harness import fmt_time, fresh_runs, importable, timed, versions
 
 DATA = Path(os.environ.get("SCANMESH_SHARED_DATA", Path(__file__).resolve().parents[1].parent / "shared" / "data"))
 SCANS = DATA / "bunny" / "scans"
@@ -307,16 +305,9 @@ print(t1 - t0, t2 - t1)
 
 def _compile_time():
     """(first call with an empty numba cache, second call), seconds, in a fresh process."""
-    with tempfile.TemporaryDirectory() as cache:
-        env = dict(os.environ, NUMBA_CACHE_DIR=cache)
-        out = subprocess.run(
-            [sys.executable, "-c", _FIRST_CALL, str(SCANS / "bun045.ply"), str(SCANS / "bun000.ply")],
-            env=env,
-            capture_output=True,
-            text=True,
-            check=True,
-        ).stdout.split()
-    return float(out[0]), float(out[1])
+    (out,) = fresh_runs(_FIRST_CALL, str(SCANS / "bun045.ply"), str(SCANS / "bun000.ply"), runs=1)
+    first, second = map(float, out.split())
+    return first, second
 
 
 def main(argv=None):

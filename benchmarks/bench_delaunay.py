@@ -22,7 +22,7 @@ import time
 
 import numpy as np
 
-from benchmarks.harness import fmt_time, importable, timed, versions
+from benchmarks.harness import fmt_time, fresh_runs, importable, timed, versions
 
 SCIPY_TIMEOUT = 60.0
 
@@ -153,14 +153,8 @@ print(time.perf_counter() - t)
 
 def _first_call_times():
     """(compile with an empty cache, first call of a fresh process with the cache warm), seconds."""
-    with tempfile.TemporaryDirectory() as cache:
-        env = dict(os.environ, NUMBA_CACHE_DIR=cache)
-        run = lambda: float(  # noqa: E731
-            subprocess.run([sys.executable, "-c", _FIRST_CALL], env=env, capture_output=True, text=True, check=True).stdout
-        )
-        cold = run()
-        warm = min(run() for _ in range(3))
-    return cold, warm
+    cold, *warm = map(float, fresh_runs(_FIRST_CALL, runs=4))
+    return cold, min(warm)
 
 
 _MEMORY = """

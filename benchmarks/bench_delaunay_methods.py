@@ -12,13 +12,11 @@ from __future__ import annotations
 
 import argparse
 import os
-import subprocess
 import sys
-import tempfile
 import time
 
 from benchmarks.bench_delaunay import GENERATORS, _run_triangle, _uniform
-from benchmarks.harness import fmt_time, importable, interleaved, versions
+from benchmarks.harness import fmt_time, fresh_runs, importable, interleaved, versions
 
 METHODS = ("dnc", "incremental", "layers")
 CASES = [("uniform", 10**5), ("uniform", 10**6), ("grid", 10**6), ("clusters", 10**6)]
@@ -62,12 +60,6 @@ t = time.perf_counter(); delaunay(P, method=sys.argv[1]); print(time.perf_counte
 """
 
 
-def _first_call(method, cache):
-    env = dict(os.environ, NUMBA_CACHE_DIR=cache)
-    out = subprocess.run([sys.executable, "-c", _FIRST_CALL, method], env=env, capture_output=True, text=True, check=True)
-    return float(out.stdout)
-
-
 def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeats", type=int, default=5)
@@ -81,9 +73,7 @@ def main(argv=None):
     print("\n| first call at 10^4 points, fresh process | empty cache (compile) | warm cache |")
     print("|---|---|---|")
     for m in METHODS:
-        with tempfile.TemporaryDirectory() as cache:
-            cold = _first_call(m, cache)
-            warm = _first_call(m, cache)
+        cold, warm = map(float, fresh_runs(_FIRST_CALL, m))
         print(f"| {m} | {cold:.2f} s | {warm:.2f} s |")
     return 0
 

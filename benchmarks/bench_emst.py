@@ -24,9 +24,7 @@ import ast
 import itertools
 import os
 import platform
-import subprocess
 import sys
-import tempfile
 import time
 from datetime import date
 from pathlib import Path
@@ -40,7 +38,7 @@ from scipy.sparse.csgraph import minimum_spanning_tree as scipy_mst
 from scipy.spatial import Delaunay
 
 import scanmesh
-from benchmarks.harness import interleaved
+from benchmarks.harness import fresh_runs, interleaved
 from scanmesh import spanning_tree as em
 
 SHARED = Path(__file__).resolve().parents[2] / "shared" / "data"
@@ -102,10 +100,7 @@ def csr(n, edges, w):
 
 def first_call_times():
     """numba first-call times in fresh processes: empty cache (compile), then warm cache (load)."""
-    with tempfile.TemporaryDirectory() as cache:
-        env = dict(os.environ, NUMBA_CACHE_DIR=cache)
-        runs = [subprocess.run([sys.executable, "-c", _FIRST_CALLS], env=env, capture_output=True, text=True, check=True) for _ in range(2)]
-    return [ast.literal_eval(r.stdout.strip().splitlines()[-1]) for r in runs]
+    return [ast.literal_eval(out.strip().splitlines()[-1]) for out in fresh_runs(_FIRST_CALLS)]
 
 
 def mst_rows(n, edges, w, repeat):

@@ -24,9 +24,7 @@ import argparse
 import ast
 import os
 import platform
-import subprocess
 import sys
-import tempfile
 from datetime import date
 from pathlib import Path
 
@@ -35,7 +33,7 @@ import numpy as np
 import scipy
 from scipy.spatial import ConvexHull
 
-from benchmarks.harness import interleaved
+from benchmarks.harness import fresh_runs, interleaved
 from scanmesh.hull import convex_hull, convex_hull_3d, convex_layers
 
 _FIRST_CALLS = """
@@ -161,11 +159,7 @@ def hull3d_section(sizes, repeat: int, rng) -> None:
 
 def first_call_times() -> list[dict]:
     """First-call times in fresh processes: with an empty numba cache (compile), then with it filled (load)."""
-    with tempfile.TemporaryDirectory() as cache:
-        env = dict(os.environ, NUMBA_CACHE_DIR=cache)
-        runs = [subprocess.run([sys.executable, "-c", _FIRST_CALLS], env=env, capture_output=True, text=True, check=True)
-                for _ in range(2)]  # fmt: skip
-    return [ast.literal_eval(r.stdout.strip().splitlines()[-1]) for r in runs]
+    return [ast.literal_eval(out.strip().splitlines()[-1]) for out in fresh_runs(_FIRST_CALLS)]
 
 
 def main(argv=None) -> int:

@@ -18,16 +18,14 @@ from __future__ import annotations
 
 import argparse
 import os
-import subprocess
 import sys
-import tempfile
 import time
 
 import numpy as np
 from scipy.spatial import cKDTree
 
 from benchmarks.bench_reconstruct import DATA, _load
-from benchmarks.harness import fmt_time, interleaved, versions
+from benchmarks.harness import fmt_time, fresh_runs, interleaved, versions
 
 SUBSET = 5000
 SCANS = {
@@ -117,11 +115,8 @@ print(time.perf_counter() - t)
 def _first_call_times(script):
     """(compile with an empty cache, first call of a fresh process with the cache warm), seconds,
     of ``script``, which prints its own time."""
-    with tempfile.TemporaryDirectory() as cache:
-        env = dict(os.environ, NUMBA_CACHE_DIR=cache)
-        run = [sys.executable, "-c", script]
-        times = [subprocess.run(run, env=env, capture_output=True, text=True, check=True).stdout for _ in range(4)]
-    return float(times[0]), min(map(float, times[1:]))
+    cold, *warm = map(float, fresh_runs(script, runs=4))
+    return cold, min(warm)
 
 
 def main(argv=None):

@@ -18,13 +18,14 @@ from __future__ import annotations
 import argparse
 import os
 import statistics
-import subprocess
 import sys
 import tempfile
 import time
 from pathlib import Path
 
 import numpy as np
+
+from benchmarks.harness import fresh_runs
 
 DATA = Path(os.environ.get("SCANMESH_SHARED_DATA", Path(__file__).resolve().parents[2] / "shared" / "data"))
 
@@ -104,11 +105,7 @@ def compile_times(paths: list[Path]) -> list[tuple[str, float, float]]:
     )
     out = []
     for path in paths:
-        with tempfile.TemporaryDirectory() as cache:
-            env = dict(os.environ, NUMBA_CACHE_DIR=cache)
-            command = [sys.executable, "-c", script, str(path)]
-            runs = [float(subprocess.run(command, env=env, capture_output=True, text=True, check=True).stdout)
-                    for _ in range(2)]  # fmt: skip
+        runs = [float(out) for out in fresh_runs(script, str(path))]
         out.append((path.name, runs[0], runs[1]))
     return out
 

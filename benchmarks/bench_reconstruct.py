@@ -25,16 +25,13 @@ from __future__ import annotations
 
 import argparse
 import os
-import subprocess
 import sys
-import tempfile
 import time
 from pathlib import Path
 
 import numpy as np
 
-from benchmarks.harness import fmt_time, timed, versions
-
+from benchmarks.harness import fmt_time, fresh_runs, timed, versions
 
 DATA = Path(os.environ.get("SCANMESH_SHARED_DATA", Path(__file__).resolve().parents[1].parent / "shared" / "data"))
 INPUTS = {
@@ -125,17 +122,10 @@ print(time.perf_counter() - t)
 """
 
 
-def _first_call(env):
-    out = subprocess.run([sys.executable, "-c", _FIRST_CALL], env=env, capture_output=True, text=True, check=True)
-    return float(out.stdout)
-
-
 def _first_call_times():
-    with tempfile.TemporaryDirectory() as cache:
-        env = dict(os.environ, NUMBA_CACHE_DIR=cache)
-        cold = _first_call(env)
-        warm = min(_first_call(env) for _ in range(2))
-    return cold, warm
+    """(compile with an empty cache, first call of a fresh process with the cache warm), seconds."""
+    cold, *warm = map(float, fresh_runs(_FIRST_CALL, runs=3))
+    return cold, min(warm)
 
 
 def main(argv=None):

@@ -21,13 +21,14 @@ import datetime
 import os
 import platform
 import statistics
-import subprocess
 import sys
 import tempfile
 import time
 from pathlib import Path
 
 import numpy as np
+
+from benchmarks.harness import fresh_runs
 
 SHARED = Path(__file__).resolve().parents[1].parent / "shared" / "data"
 
@@ -46,9 +47,7 @@ for obj in (mesh, PointCloud(np.random.default_rng(0).normal(size=(100, 3)))):
 
 def compile_times() -> tuple[float, float]:
     """Seconds numba spends compiling the triangle and the point kernels (fresh process, empty cache)."""
-    with tempfile.TemporaryDirectory() as cache:
-        env = dict(os.environ, NUMBA_CACHE_DIR=cache)
-        out = subprocess.run([sys.executable, "-c", _COLD], env=env, capture_output=True, text=True, check=True).stdout
+    (out,) = fresh_runs(_COLD, runs=1)
     tri, pts = (float(v) for v in out.split())
     return tri, pts
 

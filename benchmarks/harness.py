@@ -60,3 +60,18 @@ def importable(name: str) -> bool:
     except (ImportError, OSError):
         return False
     return True
+
+
+def fresh_runs(script: str, *args: str, runs: int = 2) -> list[str]:
+    """Standard output of ``runs`` fresh Python processes, one after the other, each running
+    ``python -c script args...`` with one new numba cache directory between them: the first
+    compiles into the empty cache, the later ones load what it wrote."""
+    import os
+    import subprocess
+    import sys
+    import tempfile
+
+    with tempfile.TemporaryDirectory() as cache:
+        env = dict(os.environ, NUMBA_CACHE_DIR=cache)
+        command = [sys.executable, "-c", script, *args]
+        return [subprocess.run(command, env=env, capture_output=True, text=True, check=True).stdout for _ in range(runs)]
