@@ -157,9 +157,13 @@ def _triangulate_dp(verts, w, side, adj_ptr, adj):
     fold = np.full((k, k), inf)
     size = np.full((k, k), inf)
     apex = np.full((k, k), -1, np.int64)
+    # normal[i, j]: unit normal and length of the face on chord i-j inside the sub-polygon
+    # i..j (its best apex's, or the mesh face across a polygon edge), made once
+    normal = np.zeros((k, k, 4))
     for i in range(k - 1):
         fold[i, i + 1] = 0.0
         size[i, i + 1] = 0.0
+        normal[i, i + 1] = side[i]
     for gap in range(2, k):
         for i in range(k - gap):
             j = i + gap
@@ -169,9 +173,7 @@ def _triangulate_dp(verts, w, side, adj_ptr, adj):
                 if fold[i, m] == inf or fold[m, j] == inf:
                     continue
                 t = _unit_normal(verts, w[i], w[m], w[j])
-                left = _row(side, i) if m == i + 1 else _unit_normal(verts, w[i], w[apex[i, m]], w[m])
-                right = _row(side, m) if j == m + 1 else _unit_normal(verts, w[m], w[apex[m, j]], w[j])
-                f = max(fold[i, m], fold[m, j], _fold(t, left), _fold(t, right))
+                f = max(fold[i, m], fold[m, j], _fold(t, _row(normal[i], m)), _fold(t, _row(normal[m], j)))
                 if gap == k - 1:
                     f = max(f, _fold(t, _row(side, k - 1)))
                 s = size[i, m] + size[m, j] + _squared_edges(verts, w[i], w[m], w[j])
@@ -179,6 +181,8 @@ def _triangulate_dp(verts, w, side, adj_ptr, adj):
                     fold[i, j] = f
                     size[i, j] = s
                     apex[i, j] = m
+            if apex[i, j] >= 0:
+                normal[i, j, 0], normal[i, j, 1], normal[i, j, 2], normal[i, j, 3] = _unit_normal(verts, w[i], w[apex[i, j]], w[j])
     if apex[0, k - 1] < 0:
         return np.empty((0, 3), np.int64)
     out = np.empty((k - 2, 3), np.int64)
