@@ -28,7 +28,7 @@ def split_rows(kernel, s: int, *args) -> None:
         pending.result()
 
 
-def query_workers(queries: int) -> int:
-    """cKDTree ``workers`` for a batch of ``queries`` points: all cores from
-    :data:`SPLIT_MIN` on, else one."""
-    return -1 if queries >= SPLIT_MIN else 1
+def query_workers(queries: int, minimum: int = SPLIT_MIN) -> int:
+    """cKDTree ``workers`` for a batch of ``queries`` points: all cores from ``minimum``
+    queries on, else one (scipy starts its threads on every call)."""
+    return -1 if queries >= minimum else 1

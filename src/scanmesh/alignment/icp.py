@@ -13,12 +13,14 @@ from __future__ import annotations
 
 import math
 import time
+from functools import partial
 
 import numpy as np
 from numba import njit
 from scipy.spatial import cKDTree
 from scipy.spatial.transform import Rotation
 
+from .. import row_threads
 from ..errors import DegenerateInputError
 from ..geometry import Mesh, PointCloud, check_finite, real_points
 from ..normals import pca_normals
@@ -60,9 +62,8 @@ def point_tree(points: np.ndarray) -> cKDTree:
     return cKDTree(points, leafsize=32, balanced_tree=False, compact_nodes=False)
 
 
-def query_workers(n: int) -> int:
-    """The ``workers`` argument for a cKDTree query of ``n`` points."""
-    return -1 if n >= _PARALLEL_QUERY else 1
+#: The ``workers`` argument for a cKDTree query of ``n`` points in the alignment's queries.
+query_workers = partial(row_threads.query_workers, minimum=_PARALLEL_QUERY)
 
 
 
