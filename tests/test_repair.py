@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from collections import defaultdict
+
 import numpy as np
 import pytest
 from hypothesis import given, settings
@@ -10,6 +12,7 @@ from hypothesis import strategies as st
 import scanmesh
 from scanmesh import mesh_topology as mt
 from scanmesh.errors import InvalidDataError
+from scanmesh.reconstruction import repair
 from scanmesh.reconstruction.repair import make_manifold
 from tests.test_mesh_topology import closed_mesh, damaged_meshes, face_lists, torus_mesh
 
@@ -20,6 +23,115 @@ def random_meshes(draw):
     faces, n = draw(face_lists())
     verts = np.random.default_rng(draw(st.integers(0, 2**32 - 1))).normal(size=(n, 3))
     return verts, faces
+
+
+def _reference_repair(verts, faces, priority=None):
+    """The rules of :mod:`~scanmesh.reconstruction.repair`'s docstring in plain Python over
+    lists and sets (no slots, twins or union-find, full step-4 passes): ``(reason, flipped,
+    component, components, closed components, rounds)``, flipped and component per kept face."""
+    faces = [tuple(int(x) for x in f) for f in np.asarray(faces).reshape(-1, 3)]
+    if not faces:
+        return [], [], [], 0, 0, 0
+    m, pts = len(faces), [tuple(float(c) for c in p) for p in np.asarray(verts, np.float64)]
+    key = repair.longest_edges_squared(np.asarray(verts, np.float64), np.array(faces, np.int64).reshape(-1, 3)) if priority is None else -np.asarray(priority, np.float64)
+    order = np.argsort(key, kind="stable").tolist()
+    rank = {f: i for i, f in enumerate(order)}
+    edges = [[frozenset((f[k], f[(k + 1) % 3])) for k in range(3)] for f in faces]
+    on_edge = defaultdict(list)
+    for f in range(m):
+        for e in edges[f]:
+            on_edge[e].append(f)
+
+    def kept_on(e, but=-1):
+        return [g for g in on_edge[e] if reason[g] == 0 and g != but]
+
+    def twin(f):
+        return any(reason[g] == 0 and g != f and set(faces[g]) == set(faces[f]) for g in on_edge[edges[f][0]])
+
+    reason = [-1] * m  # undecided
+    for f in order:  # steps 1-3
+        if len(set(faces[f])) < 3:
+            reason[f] = 1
+        elif twin(f):
+            reason[f] = 2
+        elif any(len(kept_on(e, f)) >= 2 for e in edges[f]):
+            reason[f] = 3
+        else:
+            reason[f] = 0
+    rounds = 0
+    while True:
+        rounds += 1
+        while True:  # step 4: full passes until no vertex has several fans
+            losers = set()
+            for v in range(len(pts)):
+                at = [f for f in range(m) if reason[f] == 0 and v in faces[f]]
+                groups, seen = [], set()
+                for f in at:  # the fans: faces joined through edges at v
+                    if f in seen:
+                        continue
+                    group, stack = [], [f]
+                    seen.add(f)
+                    while stack:
+                        g = stack.pop()
+                        group.append(g)
+                        for h in (h for e in edges[g] if v in e for h in kept_on(e, g)):
+                            if h not in seen:
+                                seen.add(h)
+                                stack.append(h)
+                    groups.append(group)
+                if len(groups) > 1:
+                    win = min(groups, key=lambda g: (-len(g), min(rank[f] for f in g)))
+                    losers.update(f for g in groups if g is not win for f in g)
+            for f in losers:
+                reason[f] = 4
+            if not losers:
+                break
+        for f in order:  # step 4b
+            if reason[f] not in (3, 4):
+                continue
+            fits = all(len(kept_on(e)) <= 1 for e in edges[f]) and not twin(f)
+            for k, v in enumerate(faces[f]):
+                if any(reason[g] == 0 and v in faces[g] for g in range(m)) and not kept_on(edges[f][k]) and not kept_on(edges[f][k - 1]):
+                    fits = False
+            if fits:
+                reason[f] = 0
+        # steps 5-6: breadth-first orientation
+        label, flip, turn, closed_of, dropped = [-1] * m, [False] * m, [], [], 0
+        for s in order:
+            if reason[s] != 0 or label[s] >= 0:
+                continue
+            c = len(turn)
+            label[s], queue, head, o = c, [s], 0, pts[faces[s][0]]
+            volume, flipped, closed = 0.0, 0, True
+            while head < len(queue):
+                f = queue[head]
+                head += 1
+                if reason[f] != 0:
+                    continue
+                flipped += flip[f]
+                (ux, uy, uz), (vx, vy, vz), (wx, wy, wz) = ([p[i] - o[i] for i in range(3)] for p in (pts[x] for x in faces[f]))
+                det = ux * (vy * wz - vz * wy) - uy * (vx * wz - vz * wx) + uz * (vx * wy - vy * wx)
+                volume += -det if flip[f] else det
+                for k in range(3):
+                    others = kept_on(edges[f][k], f)
+                    if not others:
+                        closed = False
+                        continue
+                    g = others[0]
+                    a, b = faces[f][k], faces[f][(k + 1) % 3]
+                    same = any(faces[g][j] == a and faces[g][(j + 1) % 3] == b for j in range(3))
+                    if label[g] < 0:
+                        label[g], flip[g] = c, flip[f] ^ same
+                        queue.append(g)
+                    elif (flip[g] ^ flip[f]) != same:
+                        reason[g] = 5
+                        dropped += 1
+            turn.append(volume < 0.0 if closed else 2 * flipped > len(queue))
+            closed_of.append(closed)
+        if not dropped:
+            break
+    kept = [f for f in range(m) if reason[f] == 0]
+    return reason, [flip[f] ^ turn[label[f]] for f in kept], [label[f] for f in kept], len(turn), sum(closed_of), rounds
 
 
 def _signed_volumes(verts, faces):
@@ -231,3 +343,65 @@ def test_stable_argsort_is_numpys_stable_argsort(values, as_int):
     if as_int:
         key = np.round(key).astype(np.int64)
     assert np.array_equal(stable_argsort(key), np.argsort(key, kind="stable"))
+
+
+@st.composite
+def priorities(draw, m):
+    """None (the default rule) or per-face priorities with many ties."""
+    if draw(st.booleans()):
+        return None
+    return np.random.default_rng(draw(st.integers(0, 2**32 - 1))).integers(0, 4, m).astype(np.float64)
+
+
+@settings(max_examples=150, deadline=None)
+@given(st.one_of(random_meshes(), damaged_meshes()), st.data())
+def test_matches_the_rules_in_plain_python(case, data):
+    """The kernels (edge slots, twin half-edges, union-find and walked fans, restricted
+    re-pruning) against the documented rules over plain sets, field by field."""
+    verts, faces = case
+    priority = data.draw(priorities(len(faces)))
+    out, report = make_manifold(verts, faces, priority=priority)
+    reason, flipped, label, count, closed, rounds = _reference_repair(verts, faces, priority)
+    assert report.reason.tolist() == reason and report.flipped.tolist() == flipped
+    assert report.component.tolist() == label and report.rounds == rounds
+    assert (report.components, report.closed_components) == (count, closed)
+    _check_manifold(verts, faces, out, report)
+
+
+@settings(max_examples=100, deadline=None)
+@given(damaged_meshes(), st.data())
+def test_of_repeated_faces_the_preferred_one_stays(case, data):
+    """Copies of a face (either orientation) compete: the one first in priority order (ties:
+    input order) is kept, the others are dropped as duplicates."""
+    verts, faces = case
+    priority = data.draw(priorities(len(faces)))
+    out, report = make_manifold(verts, faces, priority=priority)
+    _check_manifold(verts, faces, out, report)
+    key = -priority if priority is not None else repair.longest_edges_squared(verts, faces)
+    order = np.argsort(key, kind="stable")
+    first = {}
+    for f in order.tolist():
+        first.setdefault(tuple(sorted(faces[f].tolist())), f)
+    for f in range(len(faces)):
+        assert (report.reason[f] == repair.DUPLICATE) == (first[tuple(sorted(faces[f].tolist()))] != f)
+
+
+def test_int32_and_int64_faces_give_the_same_result():
+    verts, faces = closed_mesh("sphere")
+    faces = np.concatenate([faces[5:], faces[:3, ::-1], faces[:2]])
+    a, ra = make_manifold(verts, faces.astype(np.int64))
+    b, rb = make_manifold(verts, faces.astype(np.int32))
+    assert a.dtype == b.dtype == np.int32 and np.array_equal(a, b)
+    assert np.array_equal(ra.reason, rb.reason) and np.array_equal(ra.component, rb.component) and ra.component.dtype == np.int64
+
+
+def test_a_face_taken_back_is_not_its_own_neighbour():
+    """Regression: face 0 takes the second slot of edge 0-1 after face 1; both go as
+    non-manifold at vertex 1, face 0 comes back into the first slot, and its stale second
+    slot made it its own neighbour across 0-1, so the orientation walk dropped it."""
+    verts = np.random.default_rng(0).normal(size=(7, 3))
+    faces = np.array([[0, 1, 2], [0, 1, 3], [0, 2, 6], [1, 4, 6], [1, 5, 6], [2, 3, 6]])
+    out, report = make_manifold(verts, faces, priority=[1.0, 2.0, 3.0, 3.0, 0.0, 0.0])
+    assert report.reason.tolist() == [0, 4, 0, 4, 4, 0] and report.counts()["nonorientable"] == 0
+    assert report.rounds == 1 and report.components == 1
+    _check_manifold(verts, faces, out, report)

@@ -21,6 +21,7 @@ import numpy as np
 from numba import njit
 
 from scanmesh.predicates import incircle_xy, orient2d_xy
+from scanmesh.tie_order import order_tie_runs
 
 _STACK = 256  # explicit-stack depth; the tree depth is about 2 * log2(n) < 130 for any n < 2^63
 
@@ -42,20 +43,6 @@ def _swap(p, ids, i, j):
     p[j, 0] = x
     p[j, 1] = y
     ids[j] = v
-
-
-@njit(cache=True)
-def _order_ties_descending(keys, order):
-    """Within runs of equal ``keys[order]``, sort the entries of ``order`` in decreasing order (in place)."""
-    n = order.shape[0]
-    i = 0
-    while i < n:
-        j = i + 1
-        while j < n and keys[order[j]] == keys[order[i]]:
-            j += 1
-        if j - i > 1:
-            order[i:j] = np.sort(order[i:j])[::-1]
-        i = j
 
 
 @njit(cache=True)
@@ -376,7 +363,7 @@ def triangulate_dnc(sorted_points: np.ndarray, sorted_ids: np.ndarray):
     """
     u = len(sorted_points)
     y_order = np.argsort(sorted_points[:, 1]).astype(np.int32)
-    _order_ties_descending(sorted_points[:, 1], y_order)
+    order_tie_runs(sorted_points[:, 1], y_order, True)
     rows = _dwyer_order(y_order)
     del y_order
     p = sorted_points[rows]
