@@ -10,8 +10,10 @@ from __future__ import annotations
 from concurrent.futures import ThreadPoolExecutor
 
 # rows (or tree queries) below which a second thread costs more than it saves (273
-# points, 33 neighbours from a cKDTree: 1.3 ms on one thread, 2.6 ms on two)
-SPLIT_MIN = 4096
+# points, 33 neighbours from a cKDTree: 1.3 ms on one thread, 2.6 ms on two). The surface
+# reconstruction given normals, interleaved medians of 9 at load 1.3, at 4096 / 2048 /
+# 1024 / 512: dragon_res4 67.3 / 69.8 / 64.0 / 69.5 ms, bunny 208 / 198 / 196 / 204 ms
+SPLIT_MIN = 1024
 
 
 def split_rows(kernel, s: int, *args) -> None:
