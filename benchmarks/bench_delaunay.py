@@ -22,7 +22,7 @@ import time
 
 import numpy as np
 
-from benchmarks.harness import fmt_time, fresh_runs, importable, timed, versions
+from benchmarks.harness import first_call_seconds, fmt_time, importable, timed, versions
 
 SCIPY_TIMEOUT = 60.0
 
@@ -151,12 +151,6 @@ print(time.perf_counter() - t)
 """
 
 
-def _first_call_times():
-    """(compile with an empty cache, first call of a fresh process with the cache warm), seconds."""
-    cold, *warm = map(float, fresh_runs(_FIRST_CALL, runs=4))
-    return cold, min(warm)
-
-
 _MEMORY = """
 import sys, numpy as np
 def status(key):
@@ -195,7 +189,7 @@ def main(argv=None):
 
     print(f"# Delaunay 2-D, median of {repeats}, {time.strftime('%Y-%m-%d')}, {os.cpu_count()} CPUs; {versions('scipy', 'triangle')}\n")
     print(_speed_table(repeats, cases))
-    cold, warm = _first_call_times()
+    cold, warm = first_call_seconds(_FIRST_CALL, runs=4)
     print(f"\nnumba: first call at 10^4 points with an empty cache (compile) {cold:.2f} s; ")
     print(f"first call in a fresh process reusing the on-disk cache {warm:.2f} s (goal < 1 s)\n")
     if importable("triangle"):

@@ -25,7 +25,7 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from benchmarks.bench_reconstruct import DATA, _load
-from benchmarks.harness import fmt_time, fresh_runs, interleaved, versions
+from benchmarks.harness import first_call_seconds, fmt_time, interleaved, versions
 
 SUBSET = 5000
 SCANS = {
@@ -112,13 +112,6 @@ print(time.perf_counter() - t)
 """
 
 
-def _first_call_times(script):
-    """(compile with an empty cache, first call of a fresh process with the cache warm), seconds,
-    of ``script``, which prints its own time."""
-    cold, *warm = map(float, fresh_runs(script, runs=4))
-    return cold, min(warm)
-
-
 def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeats", type=int, default=7)
@@ -132,7 +125,7 @@ def main(argv=None):
         f"load {load:.2f}; {versions('scipy')}\n"
     )
     print(_table(names, repeats))
-    cold, warm = _first_call_times(_FIRST_CALL)
+    cold, warm = first_call_seconds(_FIRST_CALL, runs=4)
     print(f"\nnumba: first build + query (10^4 points, k = 17) with an empty cache (compile) {cold:.2f} s;")
     print(f"first call in a fresh process reusing the on-disk cache {warm:.2f} s\n")
     return 0

@@ -31,7 +31,7 @@ from pathlib import Path
 
 import numpy as np
 
-from benchmarks.harness import fmt_time, fresh_runs, timed, versions
+from benchmarks.harness import first_call_seconds, fmt_time, timed, versions
 
 DATA = Path(os.environ.get("SCANMESH_SHARED_DATA", Path(__file__).resolve().parents[1].parent / "shared" / "data"))
 INPUTS = {
@@ -122,12 +122,6 @@ print(time.perf_counter() - t)
 """
 
 
-def _first_call_times():
-    """(compile with an empty cache, first call of a fresh process with the cache warm), seconds."""
-    cold, *warm = map(float, fresh_runs(_FIRST_CALL, runs=3))
-    return cold, min(warm)
-
-
 def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeats", type=int, default=5)
@@ -197,7 +191,7 @@ def main(argv=None):
         rec, rec_all = ("—" if x is None else f"{100 * x:.2f}%" for x in (q["recovered"], q["recovered_all"]))
         print(f"| {name} | {method} | {q['faces']:,} ({100 * q['faces_vs_ref']:+.2f}%) | {q['boundary']} | {q['nm_edges']} / {q['nm_vertices']} | {rec} | {rec_all} | "
               f"{q['hausdorff']:.3f}% | {q['mean_to']:.5f}% / {q['mean_from']:.5f}% |")
-    cold, warm = _first_call_times()
+    cold, warm = first_call_seconds(_FIRST_CALL, runs=3)
     print(f"\nnumba: first call (5k-point sphere) with an empty cache (compile) {cold:.1f} s; fresh process, warm cache {warm:.2f} s")
     return 0
 

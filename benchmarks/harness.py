@@ -75,3 +75,11 @@ def fresh_runs(script: str, *args: str, runs: int = 2) -> list[str]:
         env = dict(os.environ, NUMBA_CACHE_DIR=cache)
         command = [sys.executable, "-c", script, *args]
         return [subprocess.run(command, env=env, capture_output=True, text=True, check=True).stdout for _ in range(runs)]
+
+
+def first_call_seconds(script: str, *args: str, runs: int = 3) -> tuple[float, float]:
+    """``(cold, warm)`` seconds that ``script`` prints (its own timing of a first call) in
+    :func:`fresh_runs`: the first run's (numba compiles into the empty cache), and the
+    fastest of the ``runs - 1`` later ones (the cache loaded)."""
+    cold, *warm = map(float, fresh_runs(script, *args, runs=runs))
+    return cold, min(warm)

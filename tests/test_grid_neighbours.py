@@ -274,3 +274,52 @@ def test_bunny_vertices_like_kdtree(shared_data):
     for k in (33, 65):
         dist, idx = index.query(p[rows], k=k)
         _assert_like_kdtree(p, p[rows], k, dist, idx)
+
+
+def _sphere(n, seed=0):
+    p = np.random.default_rng(seed).normal(size=(n, 3))
+    return p / np.linalg.norm(p, axis=1)[:, None]
+
+
+def test_queries_at_huge_distances_are_answered_like_kdtree():
+    # squared distances past 1e308 overflow: a grid search would index its cells with NaN
+    p = _sphere(3000)
+    index = PointIndex(p)
+    assert index.backend == "grid"
+    q = np.vstack([[[1e300, 0, 0], [0, -1e300, 1e300]], np.random.default_rng(1).normal(size=(20, 3)) * 1e160])
+    dist, idx = index.query(q, k=10)
+    ref_dist, ref_idx = cKDTree(p).query(q, k=10)
+    np.testing.assert_array_equal(dist, ref_dist)
+    finite = np.isfinite(ref_dist)
+    assert np.array_equal(idx[~finite], ref_idx[~finite])
+
+
+@pytest.mark.parametrize("scale", [1e-200, 1e-310])
+def test_tiny_coordinates_fall_back_and_stay_exact(scale):
+    # squared distances of such coordinates underflow to 0 (and 1 / cell size overflows)
+    p = _sphere(2000) * scale
+    index = PointIndex(p)
+    assert index.backend == "kdtree"
+    dist, idx = index.query(p[:300], k=20)
+    assert all(len(set(row)) == 20 for row in idx.tolist())
+    np.testing.assert_array_equal(dist, cKDTree(p).query(p[:300], k=20)[0])
+
+
+def test_cell_rounding_slack():
+    # midpoints of a lattice whose cell walls fall on them: without the slack on the
+    # search bounds, rounding of the cell coordinates loses neighbours
+    x, y = np.meshgrid(np.arange(18.0), np.arange(18.0))
+    p = 7.0 * np.column_stack([x.ravel(), y.ravel(), np.zeros(x.size)])
+    a, b = np.random.default_rng(0).integers(0, len(p), (2000, 2)).T
+    q = (p[a] + p[b]) / 2
+    dist, idx = PointIndex(p).query(q, k=3)
+    ref_dist, ref_idx = _brute(p, q, 3)
+    np.testing.assert_array_equal(dist, ref_dist)
+    np.testing.assert_array_equal(idx, ref_idx)
+
+
+def test_workers_must_be_an_integer():
+    index = PointIndex(_sphere(100))
+    for bad in (None, 1.5, True):
+        with pytest.raises(ValueError, match="workers"):
+            index.query(index.data, k=2, workers=bad)

@@ -266,3 +266,22 @@ def test_bunny_vertices_give_a_near_manifold_with_the_reference_face_count(share
     assert abs(len(td.faces) / len(ref.faces) - 1) < 0.02
     assert (td.votes == 3).mean() > 0.95
     assert isinstance(td.rings, Rings) and td.rings.closed.mean() > 0.97
+
+
+@pytest.mark.parametrize("n", [500, 40])
+def test_wide_neighbours_are_the_nearest_whatever_the_order_of_requests(n):
+    from scanmesh.grid_neighbours import PointIndex
+    from scanmesh.reconstruction.tangent_delaunay import _WideNeighbours
+
+    p = np.random.default_rng(3).normal(size=(n, 3))
+    tree = PointIndex(p)
+    wide = _WideNeighbours(tree, p, min(65, n))
+    rng = np.random.default_rng(4)
+    a = rng.choice(n, n // 3, replace=False)
+    b = np.concatenate([a[: n // 6], rng.choice(n, n // 4, replace=False)])
+    for rows, kk in ((a, 17), (b, 33), (a, 65), (b, 9)):
+        kk = min(kk, wide.k)
+        got = wide.of(rows, kk)
+        assert got.shape == (len(rows), kk)
+        np.testing.assert_array_equal(got, tree.query(p[rows], k=wide.k)[1][:, :kk])
+        np.testing.assert_array_equal(tree.query(p[rows], k=kk)[1], got)

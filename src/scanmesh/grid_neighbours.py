@@ -7,8 +7,9 @@ neighbour table: on the bunny's 34,834 vertices, build 12 ms + ``query(k=17)`` 6
 threads (105 ms on one), the largest single stage of a ~190 ms reconstruction. Scan and
 mesh points are nearly uniform samples of a 2-manifold, so a uniform grid reaches each
 point's neighbours in a few rows of cells without walking a tree: measured with
-``benchmarks/bench_knn.py`` (bunny, build + query k = 17, medians), 32 ms against
-cKDTree's 59 ms on two threads, 60 ms against 103 ms on one (0.6x).
+``benchmarks/bench_knn.py`` (bunny, build + query k = 17, medians of 7, load 1.3),
+38.5 ms against cKDTree's 70.1 ms on two threads, 61.9 against 106.7 ms on one (0.55x,
+0.58x; BENCHMARKS.md).
 
 Layout: points sorted by cell (a stable counting sort, so a cell lists its points by
 ascending index), cells numbered ``(ix * ny + iy) * nz + iz`` so the cells of a z-row are
@@ -47,6 +48,10 @@ CELLS_FLOOR = 4096
 # Rounding slack of the cell coordinates, relative to their magnitude in cells: floating
 # point cell coordinates err by a few ulps; searches stop and prune on bounds shrunk by it.
 _SLACK = 1e-12
+# Squared distances of coordinates beyond these magnitudes over- or underflow: cells smaller
+# than _MIN_CELL make no grid, and queries farther than _FAR from the grid go to a cKDTree.
+_MIN_CELL = 1e-140
+_FAR = 1e150
 
 
 @njit(cache=True, nogil=True)
@@ -59,7 +64,7 @@ def _cell_keys(points, origin, inv_h, dims):
         key = 0
         for a in range(3):
             u = (points[i, a] - origin[a]) * inv_h
-            c = min(max(u, 0.0), dims[a] - 1.0)
+            c = min(u, dims[a] - 1.0) if u > 0.0 else 0.0
             key = key * dims[a] + int(c)
         keys[i] = key
     return keys
@@ -296,7 +301,8 @@ def _grid(points, lo, extent, n):
     cap the cell count; measure the occupancy a point sees (``sum(count**2) / n``, the
     points in its own cell) and rescale ``h`` once by ``sqrt(TARGET / seen)`` (occupancy
     grows as ``h**2`` on a surface). None when the rescaled grid still has more than
-    MAX_OCCUPANCY, or when the box's extent overflows. Measured (first guess -> after
+    MAX_OCCUPANCY, when the box's extent overflows, or when a cell would be smaller than
+    ``_MIN_CELL``. Measured (first guess -> after
     the rescale, TARGET 12): bunny 12.8 -> 12.0, horse 18.8 -> 12.0, dragon 11.7 -> 12.1.
     """
     e = np.sort(extent)[::-1]
@@ -311,8 +317,12 @@ def _grid(points, lo, extent, n):
         return None  # all points equal
     max_cells = CELLS_PER_POINT * n + CELLS_FLOOR
     h, dims = _capped(extent, h, max_cells)
+    if h < _MIN_CELL:
+        return None  # tiny coordinates: squared distances would underflow
     keys, seen = _occupancy(points, lo, h, dims)
     h, dims = _capped(extent, h * math.sqrt(TARGET_OCCUPANCY / seen), max_cells)
+    if h < _MIN_CELL:
+        return None
     keys, seen = _occupancy(points, lo, h, dims)
     if seen > MAX_OCCUPANCY:
         return None
@@ -359,6 +369,11 @@ class PointIndex:
 
     Attributes: ``data`` the ``(n, 3) float64`` points, ``n``, ``backend``, and for the
     grid ``cell_size`` (same unit as the points) and ``dims`` (cells along x, y, z).
+
+    Memory of the grid: a sorted copy of the points and their order (32 bytes a point) and
+    the cell offsets, 8 bytes a cell for up to ``CELLS_PER_POINT * n + CELLS_FLOOR`` cells,
+    twice that while building (2e6 points: 199 MB beside the points' 46 MB, measured).
+    Queries farther than 1e150 from the points are answered by a cKDTree built for them.
     """
 
     def __init__(self, points):
@@ -398,7 +413,7 @@ class PointIndex:
         """
         if not isinstance(k, (int, np.integer)) or isinstance(k, bool) or k < 1:
             raise ValueError(f"PointIndex.query needs an integer k >= 1, got {k!r}")
-        if workers != -1 and workers < 1:
+        if isinstance(workers, bool) or not isinstance(workers, (int, np.integer)) or (workers != -1 and workers < 1):
             raise ValueError(f"PointIndex.query: invalid number of workers {workers}, must be -1 or > 0")
         k = int(k)
         same = x is self.data
@@ -406,6 +421,9 @@ class PointIndex:
         check_finite(x, "PointIndex.query")
         if self.backend == "kdtree":
             return _ties_by_index(*self._tree.query(x, k=k, workers=workers))
+        if len(x) and np.abs(x - self._origin).max() > _FAR:
+            # squared distances to these would overflow; a tree on the side answers them all
+            return _ties_by_index(*cKDTree(self.data).query(x, k=k, workers=workers))
         m = len(x)
         kk = min(k, self.n)
         dist = np.empty((m, k))

@@ -189,7 +189,9 @@ class _WideNeighbours:
         self.table = np.empty((0, k), np.int64)
 
     def of(self, rows: np.ndarray, kk: int) -> np.ndarray:
-        """``(len(rows), kk) int64``: the ``kk <= k`` nearest of each of ``rows`` (itself first)."""
+        """``(len(rows), kk) int64``: the ``kk <= k`` nearest of each of ``rows`` (the first
+        ``kk`` of its ``k`` nearest: with a cKDTree, which of the points tied at the kk-th
+        distance come first is scipy's choice)."""
         missing = np.unique(rows[self.slot[rows] < 0])
         if len(missing):
             _, more = self.tree.query(self.points[missing], k=self.k, workers=query_workers(len(missing)))
