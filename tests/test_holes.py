@@ -227,3 +227,17 @@ def test_bunny_openings_stay_open_by_default(shared_data):
     out, report = fill_holes(mesh.vertices, mesh.faces, max_edges=None)
     _check_filled(mesh.vertices, mesh.faces, out, report, 10**9)
     assert report.faces_added == 223 - 2 * 5 and mt.euler_characteristic(out, n) == 2
+
+
+def test_two_threads_fill_like_one(monkeypatch):
+    # the loops are dealt to two threads when the programme's work is large: same faces, same order
+    verts, faces = _punched_sphere(level=4, holes_at=12, ring=2, seed=3)
+    faces, _ = make_manifold(verts, faces)
+    monkeypatch.setattr(holes, "_PARALLEL_WORK", 10**18)
+    one, report_one = fill_holes(verts, faces, max_edges=None)
+    monkeypatch.setattr(holes, "_PARALLEL_WORK", 0)
+    two, report_two = fill_holes(verts, faces, max_edges=None)
+    assert len(report_one.filled) >= 4
+    np.testing.assert_array_equal(one, two)
+    np.testing.assert_array_equal(report_one.filled, report_two.filled)
+    np.testing.assert_array_equal(report_one.filled_vertices, report_two.filled_vertices)

@@ -16,12 +16,13 @@ from concurrent.futures import ThreadPoolExecutor
 SPLIT_MIN = 1024
 
 
-def split_rows(kernel, s: int, *args) -> None:
+def split_rows(kernel, s: int, *args, minimum: int = SPLIT_MIN) -> None:
     """``kernel(*args, lo, hi)`` over rows ``0 .. s - 1``, the second half on a second thread
     (a second core, when one is free; ``kernel`` must release the GIL, e.g. an
-    ``njit(nogil=True)`` function). Rows must be independent: each call writes only the
-    output rows ``lo .. hi - 1``, so the result does not depend on the split."""
-    if s < SPLIT_MIN:
+    ``njit(nogil=True)`` function) when there are at least ``minimum`` rows. Rows must be
+    independent: each call writes only the outputs of rows ``lo .. hi - 1``, so the result
+    does not depend on the split."""
+    if s < minimum:
         kernel(*args, 0, s)
         return
     with ThreadPoolExecutor(1) as pool:

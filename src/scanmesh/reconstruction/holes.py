@@ -27,6 +27,7 @@ from ..errors import InvalidDataError
 from ..geometry import check_finite, index_dtype, real_points
 from ..graph_kernels import csr_from_edges
 from ..mesh_topology import as_faces, boundary_loops, edge_faces, is_consistently_oriented, vertex_fans
+from ..row_threads import split_rows
 
 __all__ = ["DEFAULT_MAX_EDGES", "DP_LIMIT", "HoleReport", "fill_holes"]
 
@@ -39,6 +40,8 @@ __all__ = ["DEFAULT_MAX_EDGES", "DP_LIMIT", "HoleReport", "fill_holes"]
 # bulk of the gaps and keeps every reference opening.
 DEFAULT_MAX_EDGES = 16
 DP_LIMIT = 300
+# programme steps (k^3 / 6 for a loop of k edges, ~40 ns each) from which two threads pay
+_PARALLEL_WORK = 20_000
 
 # dihedral costs (1 - cos angle) are compared in steps of this size, so that rounding noise
 # on a flat hole does not choose its shape (the second criterion does)
@@ -243,23 +246,16 @@ def _triangulate_ears(verts, w, side, adj_ptr, adj):
     return out
 
 
-@njit(cache=True)
-def _fill_loops(verts, faces, flat, offsets, limit, dp_limit, face_of_tail, adj_ptr, adj):
-    """Triangulate every loop ``flat[offsets[i]:offsets[i+1]]`` of at most ``limit`` edges.
-
-    Returns ``(new faces (a, 3), status (loops,) int8)``: 1 filled, 0 too long, -1 blocked
-    (no triangulation without a duplicate edge, or a lone triangle that would be doubled).
+@njit(cache=True, nogil=True)
+def _fill_loops(verts, faces, flat, offsets, limit, dp_limit, face_of_tail, adj_ptr, adj, schedule, first, out, status, lo, hi):
+    """Triangulate the loops ``i = schedule[lo .. hi - 1]``, loop ``i`` being
+    ``flat[offsets[i]:offsets[i+1]]``, when they have at most ``limit`` edges: loop ``i``'s
+    ``k - 2`` new faces go to ``out[first[i]:]`` and its ``status[i]`` is 1 filled, 0 too
+    long, -1 blocked (no triangulation without a duplicate edge, or a lone triangle that
+    would be doubled). Loops share no vertex on a manifold, so their fills are independent.
     """
-    n_loops = offsets.shape[0] - 1
-    status = np.zeros(n_loops, np.int8)
-    total = 0
-    for i in range(n_loops):
-        k = offsets[i + 1] - offsets[i]
-        if k <= limit:
-            total += k - 2
-    out = np.empty((total, 3), np.int64)
-    n_out = 0
-    for i in range(n_loops):
+    for r in range(lo, hi):
+        i = schedule[r]
         loop = flat[offsets[i] : offsets[i + 1]]
         k = loop.shape[0]
         if k > limit:
@@ -277,10 +273,27 @@ def _fill_loops(verts, faces, flat, offsets, limit, dp_limit, face_of_tail, adj_
         if new.shape[0] == 0:
             status[i] = -1
             continue
-        out[n_out : n_out + k - 2] = new
-        n_out += k - 2
+        out[first[i] : first[i] + k - 2] = new
         status[i] = 1
-    return out[:n_out], status
+
+
+def _fill_all(verts, faces, flat, offsets, limit, face_of_tail, adj_ptr, adj):
+    """``(new faces (a, 3) int64, status (loops,) int8)`` of :func:`_fill_loops` over every
+    loop, in loop order. When the programme's work (``k^3 / 6`` steps a loop) is large, the
+    loops are dealt, costliest first, alternately to two threads."""
+    sizes = np.diff(offsets)
+    fillable = sizes <= limit
+    room = np.where(fillable, sizes - 2, 0)
+    first = np.concatenate([[0], np.cumsum(room)[:-1]]).astype(np.int64)
+    out = np.empty((int(room.sum()), 3), np.int64)
+    status = np.zeros(len(sizes), np.int8)
+    work = np.where(fillable, np.minimum(sizes, DP_LIMIT).astype(np.float64) ** 3 / 6, 0.0)
+    by_cost = np.argsort(-work, kind="stable")
+    schedule = np.concatenate([by_cost[0::2], by_cost[1::2]]).astype(np.int64)
+    args = (verts, faces, flat, offsets, limit, DP_LIMIT, face_of_tail, adj_ptr, adj, schedule, first, out, status)
+    split_rows(_fill_loops, len(sizes), *args, minimum=2 if work.sum() >= _PARALLEL_WORK else len(sizes) + 1)
+    done = np.repeat(status == 1, room)
+    return out[done], status
 
 
 # ----------------------------------------------------------------------------- public API
@@ -325,7 +338,7 @@ def fill_holes(vertices, faces, *, max_edges: int | None = DEFAULT_MAX_EDGES) ->
     adj_ptr, adj, _ = csr_from_edges(n, table.edges[:, 0].copy(), table.edges[:, 1].copy())
     flat = np.concatenate(loops) if loops else np.empty(0, np.int64)
     offsets = np.cumsum([0] + [len(loop) for loop in loops]).astype(np.int64)
-    extra, status = _fill_loops(verts, arr, flat, offsets, limit, DP_LIMIT, face_of_tail, adj_ptr, adj)
+    extra, status = _fill_all(verts, arr, flat, offsets, limit, face_of_tail, adj_ptr, adj)
     sizes = np.diff(offsets)
     out = np.concatenate([arr, extra]).astype(index_dtype(n))
     done = status == 1
