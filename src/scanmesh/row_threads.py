@@ -7,6 +7,8 @@ only makes the call as slow as serial.
 
 from __future__ import annotations
 
+import os
+import threading
 from concurrent.futures import ThreadPoolExecutor
 
 # rows (or tree queries) below which a second thread costs more than it saves (273
@@ -14,6 +16,18 @@ from concurrent.futures import ThreadPoolExecutor
 # reconstruction given normals, interleaved medians of 9 at load 1.3, at 4096 / 2048 /
 # 1024 / 512: dragon_res4 67.3 / 69.8 / 64.0 / 69.5 ms, bunny 208 / 198 / 196 / 204 ms
 SPLIT_MIN = 1024
+_WORKER = "scanmesh-rows"
+_POOL: ThreadPoolExecutor | None = None
+_POOL_LOCK = threading.Lock()
+
+
+def _forget_pool() -> None:
+    """In a forked child the pool's thread does not exist: start a new one there."""
+    global _POOL, _POOL_LOCK
+    _POOL, _POOL_LOCK = None, threading.Lock()
+
+
+os.register_at_fork(after_in_child=_forget_pool)
 
 
 def split_rows(kernel, s: int, *args, minimum: int = SPLIT_MIN) -> None:
@@ -22,13 +36,23 @@ def split_rows(kernel, s: int, *args, minimum: int = SPLIT_MIN) -> None:
     ``njit(nogil=True)`` function) when there are at least ``minimum`` rows. Rows must be
     independent: each call writes only the outputs of rows ``lo .. hi - 1``, so the result
     does not depend on the split."""
-    if s < minimum:
+    if s < minimum or threading.current_thread().name.startswith(_WORKER):
         kernel(*args, 0, s)
         return
-    with ThreadPoolExecutor(1) as pool:
-        pending = pool.submit(kernel, *args, s // 2, s)
-        kernel(*args, 0, s // 2)
-        pending.result()
+    pending = _pool().submit(kernel, *args, s // 2, s)
+    kernel(*args, 0, s // 2)
+    pending.result()
+
+
+def _pool() -> ThreadPoolExecutor:
+    """The second thread, started on first use and kept: starting one per call cost 100 us
+    against 24 us for a call on a running one (measured), and a reconstruction makes a
+    dozen calls. A call from that thread itself runs serially (it would wait on itself)."""
+    global _POOL
+    with _POOL_LOCK:
+        if _POOL is None:
+            _POOL = ThreadPoolExecutor(1, thread_name_prefix=_WORKER)
+        return _POOL
 
 
 def query_workers(queries: int, minimum: int = SPLIT_MIN) -> int:
