@@ -24,9 +24,14 @@ Gopi's filters: a neighbour is ignored when its normal differs from ``p``'s by m
 than ``max_normal_angle`` degrees (the other side of a thin sheet) or when it lies more
 than ``max_elevation`` degrees off ``p``'s tangent plane. A ring is **certified** when it is
 closed and the circumcircle of every one of its triangles lies within the distance of
-the farthest neighbour examined (so points further away cannot change it), or when all
-points within the neighbour radius were examined; uncertified rings are recomputed with
-more neighbours.
+the farthest neighbour examined, or when all points within the neighbour radius were
+examined; uncertified rings are recomputed with more neighbours. The first test is exact
+for points on the tangent plane only: a point farther away but up to ``max_elevation``
+off the plane projects closer (by ``cos(max_elevation)``) and could still enter a
+circumcircle. Measured: the test made exact for the 45 degree filter recomputes 1.6-2.3x
+as many rings and takes 1.2-1.5x as long on the bunny, horse and dragon vertices, and
+changes faces on all three without improving any of their figures (Hausdorff, mean
+distances, recovered faces within 0.2% of each other; 2026-12-15).
 
 Rings, and the votes of each point's triangles, are independent from point to point:
 their kernels run over two halves of the points on two threads, with the same result as
