@@ -30,8 +30,9 @@ for points on the tangent plane only: a point farther away but up to ``max_eleva
 off the plane projects closer (by ``cos(max_elevation)``) and could still enter a
 circumcircle. Measured: the test made exact for the 45 degree filter recomputes 1.6-2.3x
 as many rings and takes 1.2-1.5x as long on the bunny, horse and dragon vertices, and
-changes faces on all three without improving any of their figures (Hausdorff, mean
-distances, recovered faces within 0.2% of each other; 2026-12-15).
+changes faces on all three while no figure gets better (bunny Hausdorff 1.40 -> 1.43%
+of the diagonal, dragon recovered faces 77.05 -> 76.83%, the others within 0.01 points;
+2026-12-15).
 
 Rings, and the votes of each point's triangles, are independent from point to point:
 their kernels run over two halves of the points on two threads, with the same result as
