@@ -241,3 +241,15 @@ def test_two_threads_fill_like_one(monkeypatch):
     np.testing.assert_array_equal(one, two)
     np.testing.assert_array_equal(report_one.filled, report_two.filled)
     np.testing.assert_array_equal(report_one.filled_vertices, report_two.filled_vertices)
+
+
+def test_checked_skips_only_the_manifold_test():
+    verts, faces = _punched_sphere()
+    faces, _ = make_manifold(verts, faces)
+    out, report = fill_holes(verts, faces, max_edges=None)
+    out_checked, report_checked = fill_holes(verts, faces, max_edges=None, checked=True)
+    np.testing.assert_array_equal(out, out_checked)
+    np.testing.assert_array_equal(report.filled, report_checked.filled)
+    doubled = np.concatenate([faces, faces[:1]])  # an edge in three faces
+    with pytest.raises(InvalidDataError, match="manifold"):
+        fill_holes(verts, doubled)

@@ -299,7 +299,7 @@ def _fill_all(verts, faces, flat, offsets, limit, face_of_tail, adj_ptr, adj):
 # ----------------------------------------------------------------------------- public API
 
 
-def fill_holes(vertices, faces, *, max_edges: int | None = DEFAULT_MAX_EDGES) -> tuple[np.ndarray, HoleReport]:
+def fill_holes(vertices, faces, *, max_edges: int | None = DEFAULT_MAX_EDGES, checked: bool = False) -> tuple[np.ndarray, HoleReport]:
     """``faces`` with the boundary loops of at most ``max_edges`` edges closed, and a
     :class:`HoleReport`.
 
@@ -313,6 +313,9 @@ def fill_holes(vertices, faces, *, max_edges: int | None = DEFAULT_MAX_EDGES) ->
     max_edges : fill loops with at most this many edges (``None``: all). Default
         :data:`DEFAULT_MAX_EDGES` (16), which leaves the reference bunny's openings open
         (see the note at its definition). Degenerate faces are ignored and kept.
+    checked : the caller vouches that ``faces`` is such a manifold (faces straight from
+        ``make_manifold``, or whole edge-connected components of them), and the test is
+        skipped (4.5 ms of the bunny's 69k faces). A wrong promise gives wrong fills.
 
     Returns
     -------
@@ -328,7 +331,8 @@ def fill_holes(vertices, faces, *, max_edges: int | None = DEFAULT_MAX_EDGES) ->
         raise InvalidDataError(f"max_edges must be at least 3 (a triangle) or None, got {max_edges}")
     limit = int(max_edges) if max_edges is not None else max(3, 3 * len(arr))
     table = edge_faces(arr, n)
-    _require_oriented_manifold(arr, n, table)
+    if not checked:
+        _require_oriented_manifold(arr, n, table)
     loops = boundary_loops(arr, edges=table)
     # the face across each boundary edge, by the edge's tail (one per vertex on a manifold)
     b = table.indptr[:-1][table.counts == 1]

@@ -180,7 +180,8 @@ def reconstruct_surface(
     t0 = time.perf_counter()
     with Progress("hole filling", quiet=quiet):
         n_kept = len(faces)
-        filled, holes_report = fill_holes(upts, faces, max_edges=max_hole_edges)
+        # repair's faces, less whole components: an oriented manifold
+        filled, holes_report = fill_holes(upts, faces, max_edges=max_hole_edges, checked=True)
         faces, unscanned = _unscanned_left_open(upts, filled, n_kept, holes_report, tree, spacing, max_hole_extent, max_cap_gap)
     seconds["holes"] = time.perf_counter() - t0
 
