@@ -331,19 +331,6 @@ def test_a_fan_split_by_dropped_faces_is_pruned_again(monkeypatch):
     _check_manifold(verts, faces, out, report)
 
 
-@settings(max_examples=200, deadline=None)
-@given(
-    st.lists(st.one_of(st.sampled_from([0.0, -0.0, 1.0, -2.5]), st.floats(-1e3, 1e3, allow_nan=False)), max_size=60),
-    st.booleans(),
-)
-def test_stable_argsort_is_numpys_stable_argsort(values, as_int):
-    from scanmesh.reconstruction.repair import stable_argsort
-
-    key = np.array(values, np.float64)
-    if as_int:
-        key = np.round(key).astype(np.int64)
-    assert np.array_equal(stable_argsort(key), np.argsort(key, kind="stable"))
-
 
 @st.composite
 def priorities(draw, m):

@@ -416,12 +416,13 @@ class PointIndex:
         if isinstance(workers, bool) or not isinstance(workers, (int, np.integer)) or (workers != -1 and workers < 1):
             raise ValueError(f"PointIndex.query: invalid number of workers {workers}, must be -1 or > 0")
         k = int(k)
-        same = x is self.data
-        x = real_points(x, dims=(3,), caller="PointIndex.query")
-        check_finite(x, "PointIndex.query")
+        same = x is self.data  # the points themselves: checked at the build, inside the grid
+        if not same:
+            x = real_points(x, dims=(3,), caller="PointIndex.query")
+            check_finite(x, "PointIndex.query")
         if self.backend == "kdtree":
             return _ties_by_index(*self._tree.query(x, k=k, workers=workers))
-        if len(x) and np.abs(x - self._origin).max() > _FAR:
+        if not same and len(x) and np.abs(x - self._origin).max() > _FAR:
             # squared distances to these would overflow; a tree on the side answers them all
             return _ties_by_index(*cKDTree(self.data).query(x, k=k, workers=workers))
         m = len(x)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import numpy as np
 from numba import njit
 
 
@@ -30,3 +31,12 @@ def order_tie_runs(keys, order, descending):
         if descending:
             order[i:j] = order[i:j][::-1].copy()
         i = j
+
+
+def stable_argsort(key: np.ndarray) -> np.ndarray:
+    """``np.argsort(key, kind="stable")`` for a 1-D float or int ``key`` without NaNs, faster:
+    an unstable sort, then each run of equal keys put in index order (69k faces with
+    39k distinct priorities: 1.6 ms against 6.9 ms for numpy's stable sort, measured)."""
+    order = np.argsort(key)
+    order_tie_runs(key, order, False)
+    return order

@@ -291,7 +291,10 @@ def _fill_all(verts, faces, flat, offsets, limit, face_of_tail, adj_ptr, adj):
     by_cost = np.argsort(-work, kind="stable")
     schedule = np.concatenate([by_cost[0::2], by_cost[1::2]]).astype(np.int64)
     args = (verts, faces, flat, offsets, limit, DP_LIMIT, face_of_tail, adj_ptr, adj, schedule, first, out, status)
-    split_rows(_fill_loops, len(sizes), *args, minimum=2 if work.sum() >= _PARALLEL_WORK else len(sizes) + 1)
+    if work.sum() >= _PARALLEL_WORK:
+        split_rows(_fill_loops, len(sizes), *args, minimum=2)
+    else:
+        _fill_loops(*args, 0, len(sizes))
     done = np.repeat(status == 1, room)
     return out[done], status
 

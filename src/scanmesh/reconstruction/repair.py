@@ -30,9 +30,9 @@ from ..errors import InvalidDataError
 from ..geometry import check_finite, index_dtype, real_points
 from ..graph_kernels import uf_find
 from ..mesh_topology import as_faces, uf_union
-from ..tie_order import order_tie_runs
+from ..tie_order import stable_argsort
 
-__all__ = ["RepairReport", "longest_edges_squared", "make_manifold", "stable_argsort"]
+__all__ = ["RepairReport", "longest_edges_squared", "make_manifold"]
 
 # why a face was dropped (RepairReport.reason); 0 = kept
 KEPT, DEGENERATE, DUPLICATE, OVERSHARED_EDGE, NONMANIFOLD_VERTEX, NONORIENTABLE = range(6)
@@ -552,15 +552,6 @@ def _gather(faces, reason, flip, label, turn):
 
 
 # ----------------------------------------------------------------------------- public API
-
-
-def stable_argsort(key: np.ndarray) -> np.ndarray:
-    """``np.argsort(key, kind="stable")`` for a 1-D float or int ``key`` without NaNs, faster:
-    an unstable sort, then each run of equal keys put in index order (69k faces with
-    39k distinct priorities: 1.6 ms against 6.9 ms for numpy's stable sort, measured)."""
-    order = np.argsort(key)
-    order_tie_runs(key, order, False)
-    return order
 
 
 def _priority_order(verts: np.ndarray, faces: np.ndarray, priority) -> np.ndarray:

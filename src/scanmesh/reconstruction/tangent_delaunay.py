@@ -50,8 +50,9 @@ from scipy.spatial import cKDTree
 from scanmesh.geometry import index_dtype, real_points
 from scanmesh.grid_neighbours import PointIndex
 from scanmesh.predicates import incircle_xy, orient2d_xy
-from scanmesh.reconstruction.repair import longest_edges_squared, stable_argsort
+from scanmesh.reconstruction.repair import longest_edges_squared
 from scanmesh.row_threads import query_workers, split_rows
+from scanmesh.tie_order import stable_argsort
 
 # Gopi's normal filter. Horse / bunny / dragon vertices, Hausdorff % of the diagonal and
 # boundary edges, at 60 degrees: 0.87 / 1.46 / 4.79 and 0 / 26 / 275; at 90: 0.53 / 1.40 /
