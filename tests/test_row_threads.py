@@ -29,6 +29,14 @@ def test_small_batches_stay_on_the_calling_thread():
     assert seen == [threading.current_thread().name]
 
 
+def test_wider_rows_split_from_fewer_rows():
+    assert row_threads.rows_worth_splitting(row_threads.SPLIT_WIDTH) == row_threads.SPLIT_MIN
+    assert row_threads.rows_worth_splitting(4 * row_threads.SPLIT_WIDTH) == row_threads.SPLIT_MIN // 4
+    widths = [1, 5, 17, 33, 65, 10**9]
+    minima = [row_threads.rows_worth_splitting(w) for w in widths]
+    assert minima == sorted(minima, reverse=True) and min(minima) == 2
+
+
 def test_a_call_from_the_worker_thread_runs_serially():
     # the second half runs on the pool's thread; a nested split there must not wait on itself
     out = np.zeros(64, np.int64)

@@ -28,7 +28,7 @@ from numba import njit
 from scipy.spatial import cKDTree
 
 from .geometry import check_finite, real_points
-from .row_threads import split_rows
+from .row_threads import rows_worth_splitting, split_rows
 
 # Cell size: aim at TARGET_OCCUPANCY points in a point's own cell, averaged over the points
 # (sum of squared cell counts / n); see _grid. Measured on the bunny, one thread, medians
@@ -408,8 +408,8 @@ class PointIndex:
         squared distance the lower index comes first, and is the one kept at the k-th
         place (the kdtree backend orders ties by index too, but which of the points tied
         at the k-th place it keeps is scipy's choice). ``workers``: 1 one
-        thread; -1 or >= 2 the two halves of the queries on two threads when there are at
-        least ``row_threads.SPLIT_MIN`` of them.
+        thread; -1 or >= 2 the two halves of the queries on two threads when there are
+        enough of them (``row_threads.rows_worth_splitting(k)``).
         """
         if not isinstance(k, (int, np.integer)) or isinstance(k, bool) or k < 1:
             raise ValueError(f"PointIndex.query needs an integer k >= 1, got {k!r}")
@@ -441,7 +441,7 @@ class PointIndex:
         if workers == 1:
             _knn_rows(*args, x, qorder, kk, dist, idx, 0, m)
         else:
-            split_rows(_knn_rows, m, *args, x, qorder, kk, dist, idx)
+            split_rows(_knn_rows, m, *args, x, qorder, kk, dist, idx, minimum=rows_worth_splitting(kk))
         if k == 1:
             return dist[:, 0], idx[:, 0]
         return dist, idx

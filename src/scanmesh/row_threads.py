@@ -16,6 +16,8 @@ from concurrent.futures import ThreadPoolExecutor
 # reconstruction given normals, interleaved medians of 9 at load 1.3, at 4096 / 2048 /
 # 1024 / 512: dragon_res4 67.3 / 69.8 / 64.0 / 69.5 ms, bunny 208 / 198 / 196 / 204 ms
 SPLIT_MIN = 1024
+# the neighbours per row SPLIT_MIN was measured at: a row of more costs about in proportion
+SPLIT_WIDTH = 17
 _WORKER = "scanmesh-rows"
 _POOL: ThreadPoolExecutor | None = None
 _POOL_LOCK = threading.Lock()
@@ -42,6 +44,14 @@ def split_rows(kernel, s: int, *args, minimum: int = SPLIT_MIN) -> None:
     pending = _pool().submit(kernel, *args, s // 2, s)
     kernel(*args, 0, s // 2)
     pending.result()
+
+
+def rows_worth_splitting(width: int) -> int:
+    """The ``minimum`` of :func:`split_rows` for rows of ``width`` neighbours each (a k-nearest
+    query, a Delaunay ring): SPLIT_MIN rows of SPLIT_WIDTH, fewer of more. Measured on the
+    dragon_res4 rings recomputed with 33 and 65 neighbours (569 and 395 rows): 1.13 and
+    1.38 ms on one thread."""
+    return max(2, SPLIT_MIN * SPLIT_WIDTH // max(width, 1))
 
 
 def _pool() -> ThreadPoolExecutor:

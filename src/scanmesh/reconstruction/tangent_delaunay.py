@@ -51,7 +51,7 @@ from scanmesh.geometry import index_dtype, real_points
 from scanmesh.grid_neighbours import PointIndex
 from scanmesh.predicates import incircle_xy, orient2d_xy
 from scanmesh.reconstruction.repair import longest_edges_squared
-from scanmesh.row_threads import query_workers, split_rows
+from scanmesh.row_threads import query_workers, rows_worth_splitting, split_rows
 from scanmesh.tie_order import stable_argsort
 
 # Gopi's normal filter. Horse / bunny / dragon vertices, Hausdorff % of the diagonal and
@@ -201,7 +201,9 @@ class _WideNeighbours:
         distance come first is scipy's choice)."""
         missing = np.unique(rows[self.slot[rows] < 0])
         if len(missing):
-            _, more = self.tree.query(self.points[missing], k=self.k, workers=query_workers(len(missing)))
+            # a PointIndex splits by the work itself; scipy starts threads on every call
+            workers = -1 if isinstance(self.tree, PointIndex) else query_workers(len(missing))
+            _, more = self.tree.query(self.points[missing], k=self.k, workers=workers)
             self.slot[missing] = len(self.table) + np.arange(len(missing))
             self.table = np.concatenate([self.table, more.astype(np.int64).reshape(len(missing), self.k)])
         return np.ascontiguousarray(self.table[self.slot[rows], :kk])
@@ -283,7 +285,10 @@ def delaunay_rings(points, normals, rows, nbr, radius=None, *, cos_normal: float
     closed = np.zeros(s, np.bool_)
     certified = np.zeros(s, np.bool_)
     radius = np.asarray(radius, dtype=np.float64)
-    split_rows(_rings_kernel, s, points, normals, rows, nbr, radius, cos_normal, tan_elevation, members, length, closed, certified)
+    split_rows(
+        _rings_kernel, s, points, normals, rows, nbr, radius, cos_normal, tan_elevation, members, length, closed, certified,
+        minimum=rows_worth_splitting(width),
+    )
     return Rings(members, length, closed, certified)
 
 
