@@ -9,7 +9,7 @@ from hypothesis import strategies as st
 from scipy.spatial import cKDTree
 
 from scanmesh.errors import InvalidDataError
-from scanmesh.grid_neighbours import MIN_POINTS, PointIndex
+from scanmesh.grid_neighbours import MIN_POINTS, PointIndex, _counting_sort, _offset_type, _squared_cell_counts
 from scanmesh.row_threads import SPLIT_MIN
 
 
@@ -323,3 +323,28 @@ def test_workers_must_be_an_integer():
     for bad in (None, 1.5, True):
         with pytest.raises(ValueError, match="workers"):
             index.query(index.data, k=2, workers=bad)
+
+
+@pytest.mark.parametrize("kind", [np.int32, np.int64])
+def test_counting_sort_and_cell_counts_in_either_offset_type(kind):
+    rng = np.random.default_rng(3)
+    keys = rng.integers(0, 50, size=400).astype(kind)
+    start, order = np.zeros(51, kind), np.empty(400, kind)
+    _counting_sort(keys, start, order)
+    counts = np.bincount(keys, minlength=50)
+    np.testing.assert_array_equal(start, np.concatenate([[0], np.cumsum(counts)]))
+    np.testing.assert_array_equal(order, np.argsort(keys, kind="stable"))
+    assert _squared_cell_counts(keys, np.zeros(50, kind)) == int((counts.astype(np.int64) ** 2).sum())
+
+
+def test_offsets_widen_to_int64_only_past_int32():
+    assert _offset_type(8 * 10**6, 10**6) is np.int32
+    assert _offset_type(2**31 - 2, 10) is np.int32
+    assert _offset_type(2**31, 10) is np.int64 and _offset_type(10, 2**31) is np.int64
+
+
+def test_grid_offsets_are_int32_for_a_usual_cloud():
+    rng = np.random.default_rng(4)
+    v = rng.normal(size=(5000, 3))
+    index = PointIndex(v / np.linalg.norm(v, axis=1, keepdims=True))
+    assert index.backend == "grid" and index._start.dtype == np.int32 and index._order.dtype == np.int32

@@ -55,11 +55,11 @@ _FAR = 1e150
 
 
 @njit(cache=True, nogil=True)
-def _cell_keys(points, origin, inv_h, dims):
-    """Cell number ``(ix * ny + iy) * nz + iz`` of each row of ``points (m, 3)``; cell
-    coordinates ``floor((x - origin) * inv_h)`` clipped into the grid (clipped as floats
-    first, so a far point cannot overflow the integer)."""
-    keys = np.empty(len(points), np.int64)
+def _cell_keys(points, origin, inv_h, dims, keys):
+    """Cell number ``(ix * ny + iy) * nz + iz`` of each row of ``points (m, 3)`` into ``keys
+    (m,)`` (an integer type that holds the cell count), returned; cell coordinates ``floor((x -
+    origin) * inv_h)`` clipped into the grid (clipped as floats first, so a far point cannot
+    overflow the integer)."""
     for i in range(len(points)):
         key = 0
         for a in range(3):
@@ -71,29 +71,32 @@ def _cell_keys(points, origin, inv_h, dims):
 
 
 @njit(cache=True, nogil=True)
-def _cell_counts(keys, n_cells):
-    """Points per cell, ``(n_cells,) int64``."""
-    counts = np.zeros(n_cells, np.int64)
+def _squared_cell_counts(keys, counts):
+    """Count the points of each cell into ``counts (n_cells,)`` (zeros on entry); return the
+    sum of the squared counts (an int64, whatever the counts' type)."""
+    total = 0
     for key in keys:
+        total += 2 * np.int64(counts[key]) + 1
         counts[key] += 1
-    return counts
+    return total
 
 
 @njit(cache=True, nogil=True)
-def _counting_sort(keys, n_cells):
-    """``(start (n_cells + 1,), order (m,))`` int64: cell ``c`` holds ``order[start[c]:start[c + 1]]``,
-    ascending (a stable sort)."""
-    start = np.zeros(n_cells + 1, np.int64)
+def _counting_sort(keys, start, order):
+    """Fill ``start (n_cells + 1,)`` (zeros on entry) and ``order (m,)`` so that cell ``c``
+    holds ``order[start[c]:start[c + 1]]``, ascending (a stable sort)."""
+    n_cells = start.shape[0] - 1
     for key in keys:
         start[key + 1] += 1
     for c in range(n_cells):
         start[c + 1] += start[c]
-    fill = start[:-1].copy()
-    order = np.empty(len(keys), np.int64)
+    # each cell's slot runs from its start to the next one's; shifted back afterwards
     for i in range(len(keys)):
-        order[fill[keys[i]]] = i
-        fill[keys[i]] += 1
-    return start, order
+        order[start[keys[i]]] = i
+        start[keys[i]] += 1
+    for c in range(n_cells, 0, -1):
+        start[c] = start[c - 1]
+    start[0] = 0
 
 
 @njit(cache=True, nogil=True)
@@ -331,9 +334,16 @@ def _grid(points, lo, extent, n):
 
 def _occupancy(points, lo, h, dims):
     """``(keys, seen)``: the cell of each point and the mean count of its cell's points."""
-    keys = _cell_keys(points, lo, 1.0 / h, dims)
-    counts = _cell_counts(keys, int(np.prod(dims)))
-    return keys, float(np.dot(counts, counts)) / len(points)
+    n_cells = int(np.prod(dims))
+    kind = _offset_type(n_cells, len(points))
+    keys = _cell_keys(points, lo, 1.0 / h, dims, np.empty(len(points), kind))
+    return keys, _squared_cell_counts(keys, np.zeros(n_cells, kind)) / len(points)
+
+
+def _offset_type(n_cells: int, n: int):
+    """int32 for cell numbers, offsets and point indices while they fit (half the memory of
+    the cell offsets, the grid's largest array), else int64."""
+    return np.int32 if max(n_cells, n) < 2**31 - 1 else np.int64
 
 
 def _capped(extent, h, max_cells):
@@ -370,9 +380,10 @@ class PointIndex:
     Attributes: ``data`` the ``(n, 3) float64`` points, ``n``, ``backend``, and for the
     grid ``cell_size`` (same unit as the points) and ``dims`` (cells along x, y, z).
 
-    Memory of the grid: a sorted copy of the points and their order (32 bytes a point) and
-    the cell offsets, 8 bytes a cell for up to ``CELLS_PER_POINT * n + CELLS_FLOOR`` cells,
-    twice that while building (2e6 points: 199 MB beside the points' 46 MB, measured).
+    Memory of the grid: a sorted copy of the points and their order (28 bytes a point) and
+    the cell offsets, 4 bytes a cell for up to ``CELLS_PER_POINT * n + CELLS_FLOOR`` cells
+    (int32 while they fit, else int64). Measured with tracemalloc on 2e6 points of a sphere
+    (48 MB): 107 MB kept, 115 MB at the peak of the build (int64 offsets: 167 and 237 MB).
     Queries farther than 1e150 from the points are answered by a cKDTree built for them.
     """
 
@@ -395,7 +406,9 @@ class PointIndex:
         self.backend = "grid"
         self.cell_size, self.dims, keys = grid
         self._origin = lo
-        self._start, self._order = _counting_sort(keys, int(np.prod(self.dims)))
+        self._start = np.zeros(int(np.prod(self.dims)) + 1, keys.dtype)
+        self._order = np.empty(self.n, keys.dtype)
+        _counting_sort(keys, self._start, self._order)
         self._sorted = self.data[self._order]
 
     def query(self, x, k: int = 1, workers: int = 1):
@@ -435,7 +448,7 @@ class PointIndex:
         if same:
             qorder = self._order
         else:
-            keys = _cell_keys(x, self._origin, 1.0 / self.cell_size, self.dims)
+            keys = _cell_keys(x, self._origin, 1.0 / self.cell_size, self.dims, np.empty(m, self._start.dtype))
             qorder = np.argsort(keys, kind="stable")
         args = (self.data, self._sorted, self._order, self._start, self.dims, self._origin, self.cell_size, 1.0 / self.cell_size)
         if workers == 1:
