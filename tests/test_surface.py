@@ -168,6 +168,27 @@ def test_given_normals_are_used_and_scrambled_ones_reoriented():
     assert _signed_volume(mesh) > 0
 
 
+@pytest.mark.parametrize("flipped", [False, True])
+def test_zero_length_normals_are_estimated_and_signed_like_the_given_ones(flipped):
+    # OBJ and PLY writers put (0, 0, 0) where a point has no normal (dragon_small.obj: 82)
+    pts, truth = Sphere().sample_surface(4000, seed=5)
+    expected = -truth if flipped else truth  # a sign the given ones hold, not outward
+    given = expected.copy()
+    unknown = np.random.default_rng(1).random(len(pts)) < 0.1
+    given[unknown] = 0.0
+    mesh = reconstruct_surface(PointCloud(pts, normals=given), quiet=True)
+    assert mesh.metadata["normals"] == f"given, {int(unknown.sum())} of zero length estimated"
+    np.testing.assert_allclose(mesh.normals[~unknown], given[~unknown], atol=1e-12)  # only normalised
+    assert (np.einsum("ij,ij->i", mesh.normals[unknown], expected[unknown]) > 0.99).all()
+
+
+def test_all_zero_normals_count_as_none():
+    pts, truth = Sphere().sample_surface(4000, seed=5)
+    mesh = reconstruct_surface(PointCloud(pts, normals=np.zeros_like(pts)), quiet=True)
+    assert mesh.metadata["normals"].startswith("estimated")
+    assert (np.einsum("ij,ij->i", mesh.normals, truth) > 0).all()
+
+
 def test_scan_viewpoints_orient_the_normals():
     pts, truth = Sphere().sample_surface(4000, seed=6)
     axis = np.argmax(np.abs(pts), axis=1)

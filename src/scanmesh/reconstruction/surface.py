@@ -1,7 +1,7 @@
 """Closed-object reconstruction: points all around an object in, a closed oriented mesh out.
 
 Stages: consolidation of merged scans (below), oriented normals (given, turned towards
-the scanner viewpoints, or estimated by PCA and oriented along the Hoppe spanning tree),
+the scanner viewpoints, or estimated by PCA and oriented along a spanning tree),
 localized tangent-plane Delaunay (:mod:`.tangent_delaunay`), manifold repair
 (:func:`.repair.make_manifold`), dropping of tiny components and hole filling
 (:func:`.holes.fill_holes`). Faces are CCW seen from outside.
@@ -82,12 +82,13 @@ def reconstruct_surface(
     """A triangle mesh through the points of ``cloud``, faces CCW seen from outside.
 
     ``cloud`` : a :class:`~scanmesh.geometry.PointCloud` or an ``(n, 3)`` array. Its
-    ``normals`` are used when present (re-oriented when their signs are not consistent);
-    else they are estimated from ``k_normals`` neighbours and oriented, towards the
+    ``normals`` are used when present (re-oriented when their signs are not consistent;
+    zero-length ones, which files write for points without a normal, estimated and signed
+    like their neighbours); else they are estimated from ``k_normals`` neighbours and oriented, towards the
     scanner when the cloud has a ``viewpoint`` (4x4 pose) or a per-point ``scan``
     attribute with ``metadata["viewpoints"]`` (one scanner position ``[x, y, z]`` per scan,
-    as :func:`~scanmesh.reconstruction.merge.merge_scans` writes them, or one 4x4 pose), else along the
-    Hoppe spanning tree and outward.
+    as :func:`~scanmesh.reconstruction.merge.merge_scans` writes them, or one 4x4 pose), else along a
+    spanning tree (:func:`~scanmesh.normals.orient_normals`) and outward.
 
     ``k`` : neighbours examined per point for its Delaunay ring (doubled up to ``k_max``
     where the ring is not certified); ``max_normal_angle``, ``max_elevation`` (degrees):
@@ -330,15 +331,19 @@ def _oriented_normals(pts, nbr, k_normals, given, viewpoints, first):
     if given is not None:
         check_finite(given, "reconstruct_surface (normals)")
         length = np.linalg.norm(given, axis=1)
-        if not (length > 0).all():
-            raise InvalidDataError(
-                f"reconstruct_surface: normal {int(np.flatnonzero(~(length > 0))[0])} has zero length",
-                hint="drop the normals (normals=None) to have them estimated",
-            )
-        normals = given / length[:, None]
+        known = length > 0
+        if not known.any():
+            given = None  # all zero: as if none were given
+    if given is not None:
+        normals = given / np.where(known, length, 1.0)[:, None]
+        source = "given"
+        if not known.all():
+            # files write zero normals for points their writer had none for
+            normals = _unknown_estimated(pts, normals, known, np.ascontiguousarray(nbr[:, :k_normals]))
+            source = f"given, {int((~known).sum())} of zero length estimated"
         if _sign_conflicts(normals, nbr) <= 0.01 * nbr.size:
-            return normals, "given"
-        source = "given, re-oriented"
+            return normals, source
+        source += ", re-oriented"
     else:
         normals = pca_normals(pts, np.ascontiguousarray(nbr[:, :k_normals]))
         source = "estimated"
@@ -356,6 +361,21 @@ def _oriented_normals(pts, nbr, k_normals, given, viewpoints, first):
         flip = np.bincount(labels, cos)[labels] < 0
         return np.where(flip[:, None], -normals, normals), source + ", towards the scanners"
     return orient_by_tree(pts, normals, nbr[:, :k_normals]), source + ", oriented by spanning tree"
+
+
+def _unknown_estimated(pts, normals, known, table):
+    """``normals (n, 3)`` with the rows not ``known`` replaced by PCA normals over ``table
+    (n, k)``, signed as the spanning-tree orientation of all of them says, that orientation
+    turned per connected component to agree with the known normals (outward where a
+    component has none)."""
+    out = normals.copy()
+    out[~known] = pca_normals(pts, table[~known])
+    tree = orient_by_tree(pts, out, table)
+    labels = _graph_components(table)
+    agree = np.bincount(labels[known], np.einsum("ij,ij->i", tree[known], out[known]), minlength=labels.max() + 1)
+    tree[agree[labels] < 0] *= -1.0
+    out[~known] = tree[~known]
+    return out
 
 
 @njit(cache=True)
