@@ -1,9 +1,10 @@
 """Closed-object reconstruction: scanmesh ``reconstruct_surface`` against Open3D ball pivoting.
 
-Run: ``./dev python -m benchmarks.bench_reconstruct [--repeats 5] [--poisson] [--quick]``.
+Run: ``./dev python -m benchmarks.bench_reconstruct [--repeats 5] [--poisson] [--quick] [--inputs NAME ...]``.
 
 Inputs: the vertices used by the faces of Stanford's bunny (``bun_zipper.ply``), the
-Georgia Tech horse and the dragon (``dragon_vrip_res4.obj``) from ``../shared/data``;
+Georgia Tech horse and the dragon (``dragon_vrip_res4.obj``) from ``../shared/data``
+(``--inputs igea`` adds the 134,345-vertex Igea head scan);
 each reference mesh is the quality yardstick. Timed, interleaved per repeat, median of
 ``--repeats``:
 
@@ -38,7 +39,9 @@ INPUTS = {
     "bunny": "bunny/reconstruction/bun_zipper.ply",
     "horse": "horse/horse.ply",
     "dragon": "dragon/dragon_vrip_res4.obj",
+    "igea": "igea/igea.ply",
 }
+GOAL_INPUTS = ("bunny", "horse", "dragon")  # the ones the issue sets goals on, the default
 
 
 def _load(name):
@@ -127,9 +130,9 @@ def main(argv=None):
     parser.add_argument("--repeats", type=int, default=5)
     parser.add_argument("--poisson", action="store_true", help="also Open3D screened Poisson (depth 8), once")
     parser.add_argument("--quick", action="store_true", help="bunny only, 3 repeats")
-    parser.add_argument("--inputs", nargs="*", default=None)
+    parser.add_argument("--inputs", nargs="*", default=None, choices=list(INPUTS), help=f"default: {' '.join(GOAL_INPUTS)}")
     args = parser.parse_args(argv)
-    names = args.inputs or (["bunny"] if args.quick else list(INPUTS))
+    names = args.inputs or (["bunny"] if args.quick else list(GOAL_INPUTS))
     repeats = 3 if args.quick else args.repeats
     if not (DATA / "MANIFEST.md").is_file():
         print(f"bench_reconstruct: shared data not found at {DATA}; skipped")
