@@ -21,7 +21,7 @@ def blob_scans(tmp_path_factory):
 
 
 def test_one_range_scan(blob_scans, tmp_path, capsys):
-    folder, files = blob_scans
+    _, files = blob_scans
     out = tmp_path / "one.ply"
     assert cli.main(["reconstruct", files[0], "-o", str(out)]) == 0
     text = capsys.readouterr().out

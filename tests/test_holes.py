@@ -85,7 +85,7 @@ def test_max_edges_selects_the_loops():
     verts, faces = _punched_sphere(holes_at=6, ring=0)
     sizes = sorted(len(loop) for loop in mt.boundary_loops(faces))
     limit = sizes[len(sizes) // 2]
-    out, report = fill_holes(verts, faces, max_edges=limit)
+    _, report = fill_holes(verts, faces, max_edges=limit)
     assert sorted(report.filled.tolist()) == [k for k in sizes if k <= limit]
     assert sorted(report.open.tolist()) == [k for k in sizes if k > limit] and report.blocked == 0
 

@@ -8,7 +8,7 @@ from hypothesis import strategies as st
 import scanmesh
 from scanmesh.errors import FormatError, InvalidDataError, ScanmeshError
 from scanmesh.geometry import PointCloud
-from scanmesh.io import lzf, pcd
+from scanmesh.io import lzf
 
 # --- LZF ---------------------------------------------------------------------------------
 

@@ -207,7 +207,7 @@ def test_components_match_brute_force(case):
 @settings(max_examples=200, deadline=None)
 @given(any_faces)
 def test_boundary_loops_partition_the_boundary(case):
-    faces, n = case
+    faces, _ = case
     boundary = Counter(frozenset(e) for e in _oracle_boundary(faces))
     closed = not mt.nonmanifold_edges(faces).size  # only then must every walk close
     walked = Counter()

@@ -18,10 +18,10 @@ copy if you will keep writing to the original):
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass, field, replace
 from functools import cached_property
 from types import MappingProxyType
-from typing import Mapping
 
 import numpy as np
 
@@ -168,7 +168,7 @@ class PointCloud:
 
         return grid_triangles(self.grid)
 
-    def with_(self, **changes) -> "PointCloud":
+    def with_(self, **changes) -> PointCloud:
         """A copy with some fields replaced (``dataclasses.replace``)."""
         return replace(self, **changes)
 
@@ -222,7 +222,7 @@ class Mesh:
         """The vertices (with their normals, colors, attributes) as a :class:`PointCloud`."""
         return PointCloud(self.vertices, self.normals, self.colors, self.attributes, metadata=self.metadata)
 
-    def with_(self, **changes) -> "Mesh":
+    def with_(self, **changes) -> Mesh:
         """A copy with some fields replaced (``dataclasses.replace``)."""
         return replace(self, **changes)
 

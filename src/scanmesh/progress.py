@@ -27,7 +27,7 @@ class Progress:
         self._start = time.perf_counter()
         self._last = 0.0
 
-    def __enter__(self) -> "Progress":
+    def __enter__(self) -> Progress:
         self._show(force=True)
         if self.enabled:
             # a stage that reports nothing for a while (one long kernel, a JIT compile)

@@ -65,7 +65,7 @@ class Camera:
             return cx + f * pc[:, 0] * inv, cy - f * pc[:, 1] * inv, inv
         return cx + f * pc[:, 0], cy - f * pc[:, 1], pc[:, 2].copy()
 
-    def scaled(self, k: int) -> "Camera":
+    def scaled(self, k: int) -> Camera:
         """The same view on an image ``k`` times larger in each direction."""
         return Camera(self.rotation, self.eye, self.perspective, self.focal * k, self.center * k, self.width * k, self.height * k)
 

@@ -12,8 +12,8 @@ converted by the same rule (that reading is not checked on data).
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass
-from typing import Mapping
 
 import numpy as np
 

@@ -287,7 +287,7 @@ def cast(kind, params, lip, size, bound, origins, directions):
             count, a0, b0, a1, b1 = _terrain_spans(params, o, d)
             if count >= 1:
                 t = _first_root(kind, params, o, d, a0, b0, lip, size)
-            if count == 2 and t != t:
+            if count == 2 and np.isnan(t):
                 t = _first_root(kind, params, o, d, a1, b1, lip, size)
         else:
             a0, b0 = _sphere_span(bound, o, d)

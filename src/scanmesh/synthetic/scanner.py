@@ -20,8 +20,8 @@ column-vector convention: ``p_world = R @ p_scanner + t``.
 from __future__ import annotations
 
 import math
+from collections.abc import Iterator, Sequence
 from dataclasses import dataclass
-from typing import Iterator, Sequence
 
 import numpy as np
 

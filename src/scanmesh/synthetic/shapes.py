@@ -22,7 +22,7 @@ Common methods (points are ``(n, 3) float64`` in the shape's frame):
 from __future__ import annotations
 
 import math
-from typing import Sequence
+from collections.abc import Sequence
 
 import numpy as np
 
