@@ -4,7 +4,8 @@ Run: ``./dev python -m benchmarks.bench_reconstruct [--repeats 5] [--poisson] [-
 
 Inputs: the vertices used by the faces of Stanford's bunny (``bun_zipper.ply``), the
 Georgia Tech horse and the dragon (``dragon_vrip_res4.obj``) from ``../shared/data``
-(``--inputs igea`` adds the 134,345-vertex Igea head scan);
+(``--inputs igea`` runs the 134,345-vertex Igea head scan instead, ``--inputs bunny horse
+dragon igea`` all four);
 each reference mesh is the quality yardstick. Timed, interleaved per repeat, median of
 ``--repeats``:
 

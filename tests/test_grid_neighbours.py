@@ -9,7 +9,13 @@ from hypothesis import strategies as st
 from scipy.spatial import cKDTree
 
 from scanmesh.errors import InvalidDataError
-from scanmesh.grid_neighbours import MIN_POINTS, PointIndex, _counting_sort, _offset_type, _squared_cell_counts
+from scanmesh.grid_neighbours import (
+    MIN_POINTS,
+    PointIndex,
+    _counting_sort,
+    _offset_type,
+    _squared_cell_counts,
+)
 from scanmesh.row_threads import SPLIT_MIN
 
 
@@ -348,3 +354,20 @@ def test_grid_offsets_are_int32_for_a_usual_cloud():
     v = rng.normal(size=(5000, 3))
     index = PointIndex(v / np.linalg.norm(v, axis=1, keepdims=True))
     assert index.backend == "grid" and index._start.dtype == np.int32 and index._order.dtype == np.int32
+
+
+def test_int64_offsets_give_the_same_neighbours(monkeypatch):
+    from scanmesh import grid_neighbours
+
+    rng = np.random.default_rng(5)
+    v = rng.normal(size=(20_000, 3))
+    v /= np.linalg.norm(v, axis=1, keepdims=True)
+    q = rng.normal(size=(3000, 3))
+    narrow = PointIndex(v)
+    monkeypatch.setattr(grid_neighbours, "_offset_type", lambda n_cells, n: np.int64)
+    wide = PointIndex(v)
+    assert narrow._start.dtype == np.int32 and wide._start.dtype == np.int64 and wide._order.dtype == np.int64
+    for x in (v, q):
+        a, b = narrow.query(x, k=17, workers=-1), wide.query(x, k=17, workers=-1)
+        np.testing.assert_array_equal(a[0], b[0])
+        np.testing.assert_array_equal(a[1], b[1])

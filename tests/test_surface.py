@@ -182,6 +182,35 @@ def test_zero_length_normals_are_estimated_and_signed_like_the_given_ones(flippe
     assert (np.einsum("ij,ij->i", mesh.normals[unknown], expected[unknown]) > 0.99).all()
 
 
+def _bowl(rng, n, x0):
+    """Points of a cap of the radius-5 sphere centred 5 above ``(x0, 0)``, and its normals
+    towards that centre (up, towards a scanner above)."""
+    xy = rng.uniform(-1, 1, (n, 2))
+    z = 5 - np.sqrt(25 - (xy**2).sum(1))
+    normals = np.c_[-xy, 5 - z]
+    return np.c_[xy[:, 0] + x0, xy[:, 1], z], normals / np.linalg.norm(normals, axis=1, keepdims=True)
+
+
+def test_a_component_without_given_normals_faces_its_scanner():
+    rng = np.random.default_rng(3)
+    (p1, n1), (p2, n2) = _bowl(rng, 3000, 0.0), _bowl(rng, 3000, 4.0)
+    given = np.r_[n1, np.zeros_like(n2)]  # the second bowl's normals unknown
+    pose = np.eye(4)
+    pose[:3, 3] = [2.0, 0.0, 10.0]
+    mesh = reconstruct_surface(PointCloud(np.r_[p1, p2], normals=given, viewpoint=pose), quiet=True)
+    assert mesh.metadata["normals"] == "given, 3000 of zero length estimated"
+    assert (np.einsum("ij,ij->i", mesh.normals[3000:], n2) > 0).all()  # outward would be down
+
+
+def test_a_component_without_given_normals_faces_outward():
+    a, na = Sphere(1.0).sample_surface(3000, seed=1)
+    b, nb = Sphere(0.5).sample_surface(2000, seed=2)
+    pts = np.r_[a, b + [5.0, 0.0, 0.0]]
+    mesh = reconstruct_surface(PointCloud(pts, normals=np.r_[-na, np.zeros_like(nb)]), quiet=True)
+    assert (np.einsum("ij,ij->i", mesh.normals[3000:], nb) > 0).all()
+    np.testing.assert_allclose(mesh.normals[:3000], -na, atol=1e-12)  # the given ones keep their sign
+
+
 def test_all_zero_normals_count_as_none():
     pts, truth = Sphere().sample_surface(4000, seed=5)
     mesh = reconstruct_surface(PointCloud(pts, normals=np.zeros_like(pts)), quiet=True)

@@ -45,20 +45,17 @@ def orient_normals(points, normals, *, k: int = 16, viewpoint=None, outward: boo
     """``normals (n, 3)`` of ``points (n, 3)`` with consistent signs, as a new ``(n, 3) float64`` array.
 
     With ``viewpoint (3,)`` each normal is turned towards it (``n . (viewpoint - p) >= 0``).
-    Otherwise the signs are propagated along a minimum spanning tree of the
-    ``k``-nearest-neighbour graph (Hoppe et al. 1992), each connected component of that
-    graph on its own. Hoppe's rule gives ``n_j`` the sign that makes ``n_i . n_j``
-    positive, with weight ``1 - |n_i . n_j|``; across a part thinner than the sampling
-    (two sides of a spike or a fin, neighbours along the normal) that rule is wrong and its
-    edges look the most certain. Here the rule is :func:`_agreement`: ``n_i`` reflected in the
-    mirror plane between ``p_i`` and ``p_j`` (the normal at ``p_j`` of the circle through
-    both points that is tangent to ``n_i``'s plane at ``p_i``) against ``n_j``: the same as
-    Hoppe's for neighbours in the tangent plane, and right for opposite sides of a thin
-    part and for surfaces facing each other. An edge weighs ``1 - |agreement|`` plus the
-    mean ``|n . e|`` of its two ends (``e`` the unit edge): edges in the tangent planes,
-    where the two rules agree, go first. Measured on the vertices of dragon_res4 (normals
-    against the reference's): 544 points oriented wrong with Hoppe's rule, 171 with this
-    one; bunny and horse 0 and 52 -> 0 and 54 (2026-12-15). With ``outward`` each component is then flipped as a whole when
+    Otherwise the signs are propagated along the minimum spanning tree of the
+    ``k``-nearest-neighbour graph weighted by ``1 - |n_i . n_j|`` (Hoppe et al. 1992), so
+    that neighbours on a smooth sheet agree; each connected component of that graph on
+    its own. Across a part only a few spacings thick that rule carries one sign to both
+    sides (an ellipsoid of axes 1, 1, 0.1 in 3,000 points: 1,451 wrong). Measured and not
+    taken (2026-12-15): deciding the sign by the circle through both points (``n_i``
+    reflected in the edge's mirror plane) and weighting edges off the tangent planes more
+    cut the wrongly oriented dragon_res4 vertices from 544 to 171 (the ellipsoid's to 23),
+    but left 1.5x as many wrong on a sphere with noise of 0.8 spacings and 1.75-2.5x as many
+    on the Kinect frames; the weighting alone: 117, and 1.1-2.6x as many. Scans are noisy.
+    With ``outward`` each component is then flipped as a whole when
     ``sum_i n_i . (p_i - c)`` is negative (``c`` its centroid): for a closed, evenly
     sampled surface that sum estimates three times the enclosed volume (divergence
     theorem), so it is positive exactly when the normals point outward.
@@ -88,11 +85,11 @@ def orient_by_tree(points: np.ndarray, normals: np.ndarray, nbr: np.ndarray, *, 
     """:func:`orient_normals` without a viewpoint, given the neighbour table ``nbr (n, k) int64``
     (row ``i``: indices of the points nearest ``points[i]``, as from ``cKDTree.query``)."""
     n = len(points)
-    edges, weights = _orientation_graph(points, normals, nbr)
+    edges, weights = _hoppe_graph(normals, nbr)
     forest = minimum_spanning_tree(n, edges, weights, method="prim")
     # Prim lists the edges in growth order: each joins one reached vertex to a new one.
     out = normals.copy()
-    _propagate_signs(points, out, forest.edges, forest.labels)
+    _propagate_signs(out, forest.edges, forest.labels)
     if outward:
         c = forest.n_components
         count = np.bincount(forest.labels, minlength=c).astype(np.float64)
@@ -102,25 +99,9 @@ def orient_by_tree(points: np.ndarray, normals: np.ndarray, nbr: np.ndarray, *, 
     return out
 
 
-@njit(cache=True, inline="always")
-def _agreement(points, normals, a, b):
-    """``n_a`` reflected in the plane that swaps ``p_a`` and ``p_b``, dotted with ``n_b``:
-    ``n_a . n_b - 2 (n_a . e)(n_b . e)`` for the unit edge ``e`` (``n_a . n_b`` when the points
-    coincide). Positive when the two signs agree; symmetric in ``a`` and ``b``."""
-    ex, ey, ez = points[b, 0] - points[a, 0], points[b, 1] - points[a, 1], points[b, 2] - points[a, 2]
-    length2 = ex * ex + ey * ey + ez * ez
-    dot = normals[a, 0] * normals[b, 0] + normals[a, 1] * normals[b, 1] + normals[a, 2] * normals[b, 2]
-    if length2 == 0.0:
-        return dot
-    da = normals[a, 0] * ex + normals[a, 1] * ey + normals[a, 2] * ez
-    db = normals[b, 0] * ex + normals[b, 1] * ey + normals[b, 2] * ez
-    return dot - 2.0 * da * db / length2
-
-
 @njit(cache=True)
-def _orientation_graph(points, normals, nbr):
-    """The directed kNN edges ``(m, 2) int64`` without self loops, and their weights
-    ``1 - |agreement| + (|n_i . e| + |n_j . e|) / 2`` (see :func:`orient_normals`)."""
+def _hoppe_graph(normals, nbr):
+    """The directed kNN edges ``(m, 2) int64`` without self loops, weights ``1 - |n_i . n_j|``."""
     n, k = nbr.shape
     edges = np.empty((n * k, 2), np.int64)
     weights = np.empty(n * k)
@@ -132,26 +113,17 @@ def _orientation_graph(points, normals, nbr):
                 continue
             edges[m, 0] = i
             edges[m, 1] = j
-            ex, ey, ez = points[j, 0] - points[i, 0], points[j, 1] - points[i, 1], points[j, 2] - points[i, 2]
-            length = np.sqrt(ex * ex + ey * ey + ez * ez)
-            off_plane = 0.0
-            if length > 0.0:
-                di = abs(normals[i, 0] * ex + normals[i, 1] * ey + normals[i, 2] * ez)
-                dj = abs(normals[j, 0] * ex + normals[j, 1] * ey + normals[j, 2] * ez)
-                off_plane = 0.5 * (di + dj) / length
-            weights[m] = 1.0 - abs(_agreement(points, normals, i, j)) + off_plane
+            weights[m] = 1.0 - abs(normals[i, 0] * normals[j, 0] + normals[i, 1] * normals[j, 1] + normals[i, 2] * normals[j, 2])
             m += 1
     return edges[:m], weights[:m]
 
 
 @njit(cache=True)
-def _propagate_signs(points, normals, edges, labels):
-    """Flip ``normals`` in place along the tree ``edges`` (Prim's growth order; each
-    component's root is its first vertex) so every edge's :func:`_agreement` is >= 0."""
+def _propagate_signs(normals, edges, labels):
     n = normals.shape[0]
     reached = np.zeros(n, np.bool_)
     seen_label = np.zeros(n, np.bool_)
-    for i in range(n):
+    for i in range(n):  # each component's root is its first vertex, where Prim started
         if not seen_label[labels[i]]:
             seen_label[labels[i]] = True
             reached[i] = True
@@ -161,7 +133,7 @@ def _propagate_signs(points, normals, edges, labels):
         if reached[b]:
             a, b = b, a
         reached[b] = True
-        if _agreement(points, normals, a, b) < 0.0:
+        if normals[a, 0] * normals[b, 0] + normals[a, 1] * normals[b, 1] + normals[a, 2] * normals[b, 2] < 0.0:
             normals[b, 0] = -normals[b, 0]
             normals[b, 1] = -normals[b, 1]
             normals[b, 2] = -normals[b, 2]

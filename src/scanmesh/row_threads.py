@@ -48,9 +48,9 @@ def split_rows(kernel, s: int, *args, minimum: int = SPLIT_MIN) -> None:
 
 def rows_worth_splitting(width: int) -> int:
     """The ``minimum`` of :func:`split_rows` for rows of ``width`` neighbours each (a k-nearest
-    query, a Delaunay ring): SPLIT_MIN rows of SPLIT_WIDTH, fewer of more. Measured on the
-    dragon_res4 rings recomputed with 33 and 65 neighbours (569 and 395 rows): 1.13 and
-    1.38 ms on one thread."""
+    query, a Delaunay ring): SPLIT_MIN rows of SPLIT_WIDTH, fewer of more (a width below 1
+    counts as 1). Measured on the dragon_res4 rings recomputed with 33 and 65 neighbours
+    (569 and 395 rows): 1.13 and 1.38 ms on one thread, 0.97 and 0.96 ms on two."""
     return max(2, SPLIT_MIN * SPLIT_WIDTH // max(width, 1))
 
 

@@ -1,7 +1,7 @@
 """Closed-object reconstruction: points all around an object in, a closed oriented mesh out.
 
 Stages: consolidation of merged scans (below), oriented normals (given, turned towards
-the scanner viewpoints, or estimated by PCA and oriented along a spanning tree),
+the scanner viewpoints, or estimated by PCA and oriented along the Hoppe spanning tree),
 localized tangent-plane Delaunay (:mod:`.tangent_delaunay`), manifold repair
 (:func:`.repair.make_manifold`), dropping of tiny components and hole filling
 (:func:`.holes.fill_holes`). Faces are CCW seen from outside.
@@ -83,12 +83,14 @@ def reconstruct_surface(
 
     ``cloud`` : a :class:`~scanmesh.geometry.PointCloud` or an ``(n, 3)`` array. Its
     ``normals`` are used when present (re-oriented when their signs are not consistent;
-    zero-length ones, which files write for points without a normal, estimated and signed
-    like their neighbours); else they are estimated from ``k_normals`` neighbours and oriented, towards the
-    scanner when the cloud has a ``viewpoint`` (4x4 pose) or a per-point ``scan``
+    zero-length ones, which files write for points without a normal, estimated and
+    signed like their neighbours, or like the scanners see them where a whole component
+    has none); else they are estimated from ``k_normals`` neighbours and oriented: towards
+    the scanner when the cloud has a ``viewpoint`` (4x4 pose) or a per-point ``scan``
     attribute with ``metadata["viewpoints"]`` (one scanner position ``[x, y, z]`` per scan,
-    as :func:`~scanmesh.reconstruction.merge.merge_scans` writes them, or one 4x4 pose), else along a
-    spanning tree (:func:`~scanmesh.normals.orient_normals`) and outward.
+    as :func:`~scanmesh.reconstruction.merge.merge_scans` writes them, or one 4x4 pose),
+    else along the Hoppe spanning tree (:func:`~scanmesh.normals.orient_normals`) and
+    outward.
 
     ``k`` : neighbours examined per point for its Delaunay ring (doubled up to ``k_max``
     where the ring is not certified); ``max_normal_angle``, ``max_elevation`` (degrees):
@@ -328,6 +330,8 @@ def _viewpoints(cloud: PointCloud) -> np.ndarray | None:
 
 
 def _oriented_normals(pts, nbr, k_normals, given, viewpoints, first):
+    table = np.ascontiguousarray(nbr[:, :k_normals])
+    view = None if viewpoints is None else viewpoints[first] - pts
     if given is not None:
         check_finite(given, "reconstruct_surface (normals)")
         length = np.linalg.norm(given, axis=1)
@@ -339,41 +343,51 @@ def _oriented_normals(pts, nbr, k_normals, given, viewpoints, first):
         source = "given"
         if not known.all():
             # files write zero normals for points their writer had none for
-            normals = _unknown_estimated(pts, normals, known, np.ascontiguousarray(nbr[:, :k_normals]))
+            normals = _unknown_estimated(pts, normals, known, table, view)
             source = f"given, {int((~known).sum())} of zero length estimated"
         if _sign_conflicts(normals, nbr) <= 0.01 * nbr.size:
             return normals, source
         source += ", re-oriented"
     else:
-        normals = pca_normals(pts, np.ascontiguousarray(nbr[:, :k_normals]))
+        normals = pca_normals(pts, table)
         source = "estimated"
-    if viewpoints is not None:
+    if view is not None:
         # A scanner sees its grazing points' surface edge-on, so turning each normal towards
         # its own scanner guesses their side (7.5% wrong on the demo blob's merged scans,
         # tearing the seams between scans open). The spanning tree carries the signs along
         # the surface; the scanners vote each component's side, weighted by how squarely
         # they see it.
-        table = nbr[:, :k_normals]
         normals = orient_by_tree(pts, normals, table, outward=False)
-        view = viewpoints[first] - pts
-        cos = np.einsum("ij,ij->i", normals, view) / np.maximum(np.linalg.norm(view, axis=1), np.finfo(float).tiny)
-        labels = _graph_components(table)
-        flip = np.bincount(labels, cos)[labels] < 0
+        flip = _facing_away(normals, view, _graph_components(table))
         return np.where(flip[:, None], -normals, normals), source + ", towards the scanners"
-    return orient_by_tree(pts, normals, nbr[:, :k_normals]), source + ", oriented by spanning tree"
+    return orient_by_tree(pts, normals, table), source + ", oriented by spanning tree"
 
 
-def _unknown_estimated(pts, normals, known, table):
-    """``normals (n, 3)`` with the rows not ``known`` replaced by PCA normals over ``table
-    (n, k)``, signed as the spanning-tree orientation of all of them says, that orientation
-    turned per connected component to agree with the known normals (outward where a
-    component has none)."""
+def _facing_away(normals: np.ndarray, view: np.ndarray, labels: np.ndarray) -> np.ndarray:
+    """``(n,) bool``: the points whose component (``labels (n,)``) faces away from its scanners
+    on the whole: the cosines between ``normals (n, 3)`` and ``view (n, 3)`` (each point to its
+    scanner) sum below zero."""
+    cos = np.einsum("ij,ij->i", normals, view) / np.maximum(np.linalg.norm(view, axis=1), np.finfo(float).tiny)
+    return np.bincount(labels, cos)[labels] < 0
+
+
+def _unknown_estimated(pts, normals, known, table, view=None):
+    """``normals (n, 3) float64`` with the rows where ``known (n,) bool`` is False replaced by
+    PCA normals over ``table (n, k) int64``, signed by the spanning-tree orientation of all
+    of them, turned per connected component to agree with the known normals. A component
+    with none is turned towards its scanners when ``view (n, 3)`` (each point to its
+    scanner) is given, else outward. A new ``(n, 3) float64`` array."""
     out = normals.copy()
     out[~known] = pca_normals(pts, table[~known])
-    tree = orient_by_tree(pts, out, table)
+    tree = orient_by_tree(pts, out, table, outward=view is None)
     labels = _graph_components(table)
-    agree = np.bincount(labels[known], np.einsum("ij,ij->i", tree[known], out[known]), minlength=labels.max() + 1)
-    tree[agree[labels] < 0] *= -1.0
+    c = labels.max() + 1
+    agree = np.bincount(labels[known], np.einsum("ij,ij->i", tree[known], out[known]), minlength=c)
+    flip = agree[labels] < 0
+    if view is not None:
+        blind = np.bincount(labels[known], minlength=c)[labels] == 0
+        flip[blind] = _facing_away(tree, view, labels)[blind]
+    tree[flip] *= -1.0
     out[~known] = tree[~known]
     return out
 
