@@ -354,6 +354,24 @@ def test_consolidation_merges_two_offset_sheets_and_keeps_a_slab():
     assert np.abs(consolidated(slab, 24)[:, 2]).mean() > 0.9 * 0.6
 
 
+@pytest.mark.parametrize("exponent", [-300, -70, 70, 300, 1000])
+def test_huge_and_tiny_coordinates_give_the_same_mesh(exponent):
+    # the predicates multiply up to four coordinate differences: 1e140 overflowed them
+    pts, _ = Blob().sample_surface(3000, seed=1)
+    pose = np.eye(4)
+    pose[:3, 3] = [0.0, 0.0, 5.0]
+    s = 2.0**exponent
+    for kw in ({}, {"consolidate": 8}):
+        base = reconstruct_surface(PointCloud(pts, viewpoint=pose), quiet=True, **kw)
+        big_pose = pose.copy()
+        big_pose[:3, 3] *= s
+        scaled = reconstruct_surface(PointCloud(pts * s, viewpoint=big_pose), quiet=True, **kw)
+        np.testing.assert_array_equal(scaled.faces, base.faces)
+        np.testing.assert_array_equal(scaled.vertices, base.vertices * s)
+        np.testing.assert_array_equal(scaled.normals, base.normals)
+        assert scaled.metadata["displacement_max"] == base.metadata["displacement_max"] * s
+
+
 def test_tiny_components_are_dropped_and_reported():
     pts, _ = Sphere().sample_surface(4000, seed=5)
     mesh = reconstruct_surface(pts, quiet=True)
