@@ -286,6 +286,30 @@ def test_far_identity_viewpoint_means_top_down():
     assert near.source == "viewpoint"
 
 
+@pytest.mark.parametrize("exponent", [-300, 300, 900])
+def test_huge_and_tiny_coordinates_give_the_same_mesh(exponent):
+    # squared in-circle terms overflowed at 1e150: 0 faces, silently
+    rng = np.random.default_rng(6)
+    P = _height_field(rng, hole=(8, 14, 6, 11))
+    s = 2.0**exponent
+    vp = np.diag([1.0, -1.0, -1.0, 1.0])
+    vp[:3, 3] = [15.0, 12.0, -40.0]
+    grid = _grid_cloud(12, 10, lambda c, r: 0.1 * c * r)
+    for cloud in (PointCloud(P), PointCloud(P, viewpoint=vp), grid):
+        base = reconstruct_range(cloud, quiet=True)
+        big_vp = None if cloud.viewpoint is None else cloud.viewpoint.copy()
+        if big_vp is not None:
+            big_vp[:3, 3] *= s
+        scaled = reconstruct_range(cloud.with_(points=cloud.points * s, viewpoint=big_vp), quiet=True)
+        assert len(base.faces) > 0
+        np.testing.assert_array_equal(scaled.faces, base.faces)
+        _check_common(scaled, cloud.points * s)
+        unit = 1.0 if base.metadata["projection"] == "perspective" else s  # image coordinates have none
+        assert scaled.metadata["median_spacing"] == base.metadata["median_spacing"] * unit
+        if base.metadata["sensor"] is not None:
+            np.testing.assert_array_equal(scaled.metadata["sensor"], np.asarray(base.metadata["sensor"]) * s)
+
+
 def test_pca_frame_for_a_bare_array():
     rng = np.random.default_rng(5)
     P = _height_field(rng)

@@ -61,6 +61,7 @@ import numpy as np
 
 from ..errors import DegenerateInputError
 from ..geometry import Mesh, PointCloud, as_points, check_finite, index_dtype
+from ..working_scale import scaled_pose, working_scale
 
 MAX_EDGE_FACTOR = 2.5
 """Default ``max_edge_factor``: on bun000 the grid's own triangles reach about 1.8x the
@@ -209,8 +210,13 @@ def reconstruct_range(
         raise ValueError(f"max_view_angle_deg must be in (0, 90], got {max_view_angle_deg}")
     if not isinstance(cloud, PointCloud):
         cloud = PointCloud(as_points(cloud))
+    original = cloud.points
+    check_finite(original, "reconstruct_range")
+    # far-out units: every step commutes exactly with this power-of-two scale
+    scale = working_scale(original)
+    if scale != 1.0:
+        cloud = cloud.with_(points=original * scale, viewpoint=scaled_pose(cloud.viewpoint, scale))
     points = cloud.points
-    check_finite(points, "reconstruct_range")
     n = len(points)
     grid = cloud.grid if use_grid and cloud.grid is not None else None
 
@@ -253,17 +259,17 @@ def reconstruct_range(
         "projection": frame.projection,
         "view_source": frame.source,
         "view_direction": [float(x) for x in frame.axes[2]],
-        "sensor": None if frame.sensor is None else [float(x) for x in frame.sensor + frame.origin],
+        "sensor": None if frame.sensor is None else [float(x) for x in (frame.sensor + frame.origin) / scale],
         "faces_before": len(faces),
         "faces_after": len(kept),
         "carved": carved,
         "view_plane_duplicates": int(n_dup),
         "unreferenced_vertices": int(n - np.count_nonzero(used)),
-        "median_spacing": float(np.median(finite)) if finite.size else float("nan"),
+        "median_spacing": (float(np.median(finite)) / (scale if frame.sensor is None else 1.0)) if finite.size else float("nan"),
         "max_edge_factor": max_edge_factor,
         "max_view_angle_deg": max_view_angle_deg,
     }
-    return Mesh(points, kept, normals=cloud.normals, colors=cloud.colors, attributes=cloud.attributes,
+    return Mesh(original, kept, normals=cloud.normals, colors=cloud.colors, attributes=cloud.attributes,
                 metadata=metadata)
 
 

@@ -33,6 +33,7 @@ from scanmesh.progress import Progress
 from scanmesh.reconstruction.holes import fill_holes
 from scanmesh.reconstruction.repair import longest_edges_squared, make_manifold
 from scanmesh.reconstruction.tangent_delaunay import MAX_NORMAL_ANGLE, tangent_delaunay
+from scanmesh.working_scale import working_scale
 
 _MIN_POINTS = 4
 _SPACING_NEIGHBOURS = 6
@@ -60,8 +61,6 @@ MAX_HOLE_EXTENT = 25.0
 # diagonal when capped, 1.4% open); the horse's gaps, which its reference covers with long
 # faces, reach 2.7 (measured 2026-12-15). Loops down to 1.4 are the bunny's openings too.
 MAX_CAP_GAP = 3.0
-# bounding-box sizes worked on as they are; others are scaled by a power of two first
-_SCALE_FREE = (2.0**-64, 2.0**64)
 
 
 def reconstruct_surface(
@@ -143,9 +142,8 @@ def reconstruct_surface(
         raise DegenerateInputError(f"reconstruct_surface needs at least {_MIN_POINTS} distinct points, got {len(first)}")
     upts = np.ascontiguousarray(pts[first])
     n = len(upts)
-    # every stage commutes exactly with a power-of-two scale; it keeps the predicates'
-    # products of up to four coordinate differences inside the float range
-    scale = _working_scale(upts)
+    # far-out units: every stage commutes exactly with this power-of-two scale
+    scale = working_scale(upts)
     if scale != 1.0:
         upts = upts * scale
         viewpoints = None if viewpoints is None else viewpoints * scale
@@ -413,17 +411,6 @@ def _sign_conflicts(normals, nbr):
             if d < -0.9:
                 count += 1
     return count
-
-
-def _working_scale(pts: np.ndarray) -> float:
-    """A power of two bringing the largest side of the bounding box of ``pts (n, 3)`` to
-    [1, 2) when it is outside [2**-64, 2**64]; 1.0 otherwise (the usual units). The scaled
-    coordinates stay below 2**54: distinct floats near ``x`` differ by at least ``|x| * 2**-52``."""
-    half = float(np.max(pts.max(axis=0) * 0.5 - pts.min(axis=0) * 0.5))  # no overflow
-    if half == 0.0 or _SCALE_FREE[0] <= 2.0 * half <= _SCALE_FREE[1]:
-        return 1.0
-    _, e = np.frexp(half)
-    return float(np.ldexp(1.0, -int(e)))  # 2 * half * scale in [1, 2)
 
 
 def _first_occurrences(pts: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
