@@ -150,3 +150,12 @@ def test_bunny_orientation_agrees_with_the_reference_mesh(shared_data):
     pts = v[used]
     out = orient_normals(pts, estimate_normals(pts))
     assert (np.einsum("ij,ij->i", out, ref[used]) > 0).mean() > 0.999
+
+
+@pytest.mark.parametrize("exponent", [-300, 300, 1000])
+def test_far_out_units_give_the_same_normals(exponent):
+    # covariances and squared distances of 1e160-sized coordinates overflowed
+    pts, _ = Blob().sample_surface(3000, seed=4)
+    base = orient_normals(pts, estimate_normals(pts))
+    s = 2.0**exponent
+    np.testing.assert_array_equal(orient_normals(pts * s, estimate_normals(pts * s)), base)

@@ -395,3 +395,17 @@ def test_non_finite_vertices_are_an_error():
     V[3, 1] = np.nan
     with pytest.raises(scanmesh.InvalidDataError, match="point 3"):
         smooth(Mesh(V, F))
+
+
+@pytest.mark.parametrize("method", ["taubin", "laplacian", "cotangent"])
+@pytest.mark.parametrize("exponent", [-300, 300])
+def test_far_out_units_smooth_the_same(method, exponent):
+    # cotangents and the volume multiply coordinates: 1e160 gave a NaN volume
+    v, f = icosphere(2)
+    base = smooth(Mesh(v * [1.0, 0.8, 1.3], f), method=method, iterations=5)
+    s = 2.0**exponent
+    out = smooth(Mesh(v * [1.0, 0.8, 1.3] * s, f), method=method, iterations=5)
+    np.testing.assert_array_equal(out.vertices, base.vertices * s)
+    info, ref = out.metadata["smoothing"], base.metadata["smoothing"]
+    assert info["volume_change"] == ref["volume_change"]
+    assert info["volume_before"] == ref["volume_before"] * s**3

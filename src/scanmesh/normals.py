@@ -15,6 +15,7 @@ from scipy.spatial import cKDTree
 from scanmesh.errors import DegenerateInputError
 from scanmesh.geometry import check_finite, real_points
 from scanmesh.spanning_tree import minimum_spanning_tree
+from scanmesh.working_scale import working_scale
 
 
 def estimate_normals(points, *, k: int = 16, tree: cKDTree | None = None, workers: int = -1) -> np.ndarray:
@@ -33,12 +34,16 @@ def estimate_normals(points, *, k: int = 16, tree: cKDTree | None = None, worker
     n = len(pts)
     if n < 3:
         raise DegenerateInputError(f"estimate_normals needs at least 3 points, got {n}")
+    # far-out units: the covariances (and a tree's distances) commute exactly with this scale
+    work = pts * working_scale(pts)
     if tree is None:
-        tree = cKDTree(pts)
+        tree = cKDTree(work)
+        _, nbr = tree.query(work, k=min(k, n), workers=workers)
     elif tree.n != n:
         raise ValueError(f"tree holds {tree.n} points but points has {n}")
-    _, nbr = tree.query(pts, k=min(k, n), workers=workers)
-    return pca_normals(pts, np.ascontiguousarray(nbr, dtype=np.int64))
+    else:
+        _, nbr = tree.query(pts, k=min(k, n), workers=workers)
+    return pca_normals(work, np.ascontiguousarray(nbr, dtype=np.int64))
 
 
 def orient_normals(points, normals, *, k: int = 16, viewpoint=None, outward: bool = True) -> np.ndarray:
@@ -77,8 +82,9 @@ def orient_normals(points, normals, *, k: int = 16, viewpoint=None, outward: boo
         return nrm.copy()
     if k < 2:
         raise ValueError(f"orient_normals needs k >= 2 neighbours, got k={k}")
-    _, nbr = cKDTree(pts).query(pts, k=min(k, n), workers=-1)
-    return orient_by_tree(pts, nrm, np.ascontiguousarray(nbr, dtype=np.int64), outward=outward)
+    work = pts * working_scale(pts)  # far-out units: squared distances stay in range
+    _, nbr = cKDTree(work).query(work, k=min(k, n), workers=-1)
+    return orient_by_tree(work, nrm, np.ascontiguousarray(nbr, dtype=np.int64), outward=outward)
 
 
 def orient_by_tree(points: np.ndarray, normals: np.ndarray, nbr: np.ndarray, *, outward: bool = True) -> np.ndarray:

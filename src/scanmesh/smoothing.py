@@ -25,6 +25,7 @@ import numpy as np
 from numba import njit
 
 from .geometry import Mesh
+from .working_scale import unscaled, working_scale
 
 MAX_ITERATIONS = 1_000_000  # the step factors are an array: refuse before allocating it
 METHODS = ("taubin", "laplacian", "cotangent")
@@ -80,6 +81,11 @@ def smooth(
     vertices, faces = mesh.vertices, mesh.faces
     n = len(vertices)
     check_finite(vertices, "smooth")
+    # far-out units (cotangents and volumes multiply coordinates): every step commutes
+    # exactly with this power-of-two scale
+    scale = working_scale(vertices)
+    if scale != 1.0:
+        vertices = vertices * scale
     indptr, neighbours, on_boundary, closed = _vertex_neighbours(faces, n)
     degree = np.diff(indptr)
     if method == "cotangent":
@@ -113,8 +119,12 @@ def smooth(
         from .metrics.measures import signed_volume
 
         before, after = signed_volume(vertices, faces), signed_volume(out, faces)
-        info.update(volume_before=before, volume_after=after, volume_change=after / before - 1.0 if before else float("nan"))
-    return mesh.with_(vertices=out, normals=None, metadata={**mesh.metadata, "smoothing": info})
+        info.update(
+            volume_before=unscaled(before, scale, 3),
+            volume_after=unscaled(after, scale, 3),
+            volume_change=after / before - 1.0 if before else float("nan"),
+        )
+    return mesh.with_(vertices=out / scale, normals=None, metadata={**mesh.metadata, "smoothing": info})
 
 
 # measured 2.9x faster on the bunny than the same rows and boundary from

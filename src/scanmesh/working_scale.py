@@ -37,3 +37,12 @@ def scaled_pose(pose: np.ndarray | None, scale: float) -> np.ndarray | None:
     out = np.array(pose, dtype=np.float64)
     out[:3, 3] *= scale
     return out
+
+
+def unscaled(value: float, scale: float, power: int = 1) -> float:
+    """``value`` measured on points multiplied by ``scale`` (a power of two), in the original
+    units: divided by ``scale ** power`` exactly (a length: 1, an area: 2, a volume: 3),
+    ``inf`` or 0 where that leaves the float range."""
+    _, e = np.frexp(scale)  # scale = 2 ** (e - 1)
+    with np.errstate(over="ignore", under="ignore"):
+        return float(np.ldexp(value, -(int(e) - 1) * power))
