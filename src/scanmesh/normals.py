@@ -15,7 +15,7 @@ from scipy.spatial import cKDTree
 from scanmesh.errors import DegenerateInputError
 from scanmesh.geometry import check_finite, real_points
 from scanmesh.spanning_tree import minimum_spanning_tree
-from scanmesh.working_scale import working_scale
+from scanmesh.working_scale import to_working
 
 
 def estimate_normals(points, *, k: int = 16, tree: cKDTree | None = None, workers: int = -1) -> np.ndarray:
@@ -35,7 +35,7 @@ def estimate_normals(points, *, k: int = 16, tree: cKDTree | None = None, worker
     if n < 3:
         raise DegenerateInputError(f"estimate_normals needs at least 3 points, got {n}")
     # far-out units: the covariances (and a tree's distances) commute exactly with this scale
-    work = pts * working_scale(pts)
+    work, _ = to_working(pts)
     if tree is None:
         tree = cKDTree(work)
         _, nbr = tree.query(work, k=min(k, n), workers=workers)
@@ -82,7 +82,7 @@ def orient_normals(points, normals, *, k: int = 16, viewpoint=None, outward: boo
         return nrm.copy()
     if k < 2:
         raise ValueError(f"orient_normals needs k >= 2 neighbours, got k={k}")
-    work = pts * working_scale(pts)  # far-out units: squared distances stay in range
+    work, _ = to_working(pts)  # far-out units: squared distances stay in range
     _, nbr = cKDTree(work).query(work, k=min(k, n), workers=-1)
     return orient_by_tree(work, nrm, np.ascontiguousarray(nbr, dtype=np.int64), outward=outward)
 

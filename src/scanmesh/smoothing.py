@@ -25,7 +25,7 @@ import numpy as np
 from numba import njit
 
 from .geometry import Mesh
-from .working_scale import unscaled, working_scale
+from .working_scale import to_working, unscaled
 
 MAX_ITERATIONS = 1_000_000  # the step factors are an array: refuse before allocating it
 METHODS = ("taubin", "laplacian", "cotangent")
@@ -83,9 +83,7 @@ def smooth(
     check_finite(vertices, "smooth")
     # far-out units (cotangents and volumes multiply coordinates): every step commutes
     # exactly with this power-of-two scale
-    scale = working_scale(vertices)
-    if scale != 1.0:
-        vertices = vertices * scale
+    vertices, scale = to_working(vertices)
     indptr, neighbours, on_boundary, closed = _vertex_neighbours(faces, n)
     degree = np.diff(indptr)
     if method == "cotangent":
@@ -124,7 +122,9 @@ def smooth(
             volume_after=unscaled(after, scale, 3),
             volume_change=after / before - 1.0 if before else float("nan"),
         )
-    return mesh.with_(vertices=out / scale, normals=None, metadata={**mesh.metadata, "smoothing": info})
+    if scale != 1.0:
+        out /= scale
+    return mesh.with_(vertices=out, normals=None, metadata={**mesh.metadata, "smoothing": info})
 
 
 # measured 2.9x faster on the bunny than the same rows and boundary from

@@ -29,6 +29,13 @@ def working_scale(points: np.ndarray) -> float:
     return float(np.ldexp(1.0, -int(e)))  # 2 * half * scale in [1, 2)
 
 
+def to_working(points: np.ndarray) -> tuple[np.ndarray, float]:
+    """``(points in working units, scale)``: ``points`` itself (not copied) when the
+    :func:`working_scale` is 1, else a scaled copy."""
+    scale = working_scale(points)
+    return (points, 1.0) if scale == 1.0 else (points * scale, scale)
+
+
 def scaled_pose(pose: np.ndarray | None, scale: float) -> np.ndarray | None:
     """A 4x4 rigid ``pose`` (a scanner's viewpoint) for points multiplied by ``scale``: the
     same rotation, the translation scaled; None stays None."""

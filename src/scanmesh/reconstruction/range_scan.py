@@ -61,7 +61,7 @@ import numpy as np
 
 from ..errors import DegenerateInputError
 from ..geometry import Mesh, PointCloud, as_points, check_finite, index_dtype
-from ..working_scale import scaled_pose, working_scale
+from ..working_scale import scaled_pose, to_working, unscaled
 
 MAX_EDGE_FACTOR = 2.5
 """Default ``max_edge_factor``: on bun000 the grid's own triangles reach about 1.8x the
@@ -213,10 +213,9 @@ def reconstruct_range(
     original = cloud.points
     check_finite(original, "reconstruct_range")
     # far-out units: every step commutes exactly with this power-of-two scale
-    scale = working_scale(original)
+    points, scale = to_working(original)
     if scale != 1.0:
-        cloud = cloud.with_(points=original * scale, viewpoint=scaled_pose(cloud.viewpoint, scale))
-    points = cloud.points
+        cloud = cloud.with_(points=points, viewpoint=scaled_pose(cloud.viewpoint, scale))
     n = len(points)
     grid = cloud.grid if use_grid and cloud.grid is not None else None
 
@@ -265,7 +264,8 @@ def reconstruct_range(
         "carved": carved,
         "view_plane_duplicates": int(n_dup),
         "unreferenced_vertices": int(n - np.count_nonzero(used)),
-        "median_spacing": (float(np.median(finite)) / (scale if frame.sensor is None else 1.0)) if finite.size else float("nan"),
+        # image coordinates of a central projection have no unit
+        "median_spacing": unscaled(float(np.median(finite)), scale, 1 if frame.sensor is None else 0) if finite.size else float("nan"),
         "max_edge_factor": max_edge_factor,
         "max_view_angle_deg": max_view_angle_deg,
     }

@@ -33,7 +33,7 @@ from scanmesh.progress import Progress
 from scanmesh.reconstruction.holes import fill_holes
 from scanmesh.reconstruction.repair import longest_edges_squared, make_manifold
 from scanmesh.reconstruction.tangent_delaunay import MAX_NORMAL_ANGLE, tangent_delaunay
-from scanmesh.working_scale import working_scale
+from scanmesh.working_scale import to_working
 
 _MIN_POINTS = 4
 _SPACING_NEIGHBOURS = 6
@@ -143,10 +143,9 @@ def reconstruct_surface(
     upts = np.ascontiguousarray(pts[first])
     n = len(upts)
     # far-out units: every stage commutes exactly with this power-of-two scale
-    scale = working_scale(upts)
-    if scale != 1.0:
-        upts = upts * scale
-        viewpoints = None if viewpoints is None else viewpoints * scale
+    upts, scale = to_working(upts)
+    if viewpoints is not None:
+        viewpoints = viewpoints * scale
     seconds = {}
 
     moved = np.zeros(n)

@@ -115,7 +115,8 @@ def tangent_delaunay(
 
     ``normals (n, 3)`` must be unit and consistently oriented. ``k`` neighbours are examined
     first (``nbr (n, >=k) int64`` reuses a ``query`` table, ``tree`` a
-    :class:`~scanmesh.grid_neighbours.PointIndex` or cKDTree built on ``points``); uncertified rings are recomputed with twice as many, up to ``k_max``.
+    :class:`~scanmesh.grid_neighbours.PointIndex` or cKDTree built on ``points``);
+    uncertified rings are recomputed with twice as many, up to ``k_max``.
     Angles in degrees. Neighbours farther than ``max_edge_ratio`` times the distance to
     the point's 6th nearest neighbour are ignored (so rings stay open at real holes
     instead of bridging them). ``two_votes`` adds the triangles two vertices agree on.
