@@ -1,4 +1,10 @@
-"""Shared fixtures: where the real scan data lives, and a temporary output folder."""
+"""Shared fixtures: where the real scan data lives; the hypothesis profiles.
+
+The test suite is deterministic: hypothesis draws its examples from a fixed derandomized
+sequence (profile ``deterministic``), so ``./dev test`` and CI can never fail on a draw.
+``./dev fuzz`` sets ``SCANMESH_HYPOTHESIS=explore`` to draw fresh random examples each run;
+what it finds becomes a fixed regression case.
+"""
 
 from __future__ import annotations
 
@@ -6,6 +12,11 @@ import os
 from pathlib import Path
 
 import pytest
+from hypothesis import settings
+
+settings.register_profile("deterministic", derandomize=True, database=None, print_blob=True)
+settings.register_profile("explore", derandomize=False, print_blob=True)
+settings.load_profile(os.environ.get("SCANMESH_HYPOTHESIS", "deterministic"))
 
 SHARED_DATA = Path(os.environ.get("SCANMESH_SHARED_DATA", Path(__file__).resolve().parents[1].parent / "shared" / "data"))
 

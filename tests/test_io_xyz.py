@@ -6,7 +6,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 import scanmesh
-from scanmesh.errors import FormatError, InvalidDataError
+from scanmesh.errors import FormatError, InvalidDataError, ScanmeshError
 from scanmesh.geometry import PointCloud
 from scanmesh.io import text as text_kernels
 from scanmesh.io.text import BAD, OK, SLOW, parse_float, parse_int
@@ -195,3 +195,12 @@ def test_write_with_colours_reads_back(tmp_path):
     back = scanmesh.read(tmp_path / "c.xyz")
     np.testing.assert_array_equal(back.points, cloud.points)
     np.testing.assert_array_equal(back.colors, cloud.colors)
+
+
+def test_first_line_of_separators_only_is_one_error_not_index_error(tmp_path):
+    # Found by the randomised reader test: a .pts whose first line is ";" raised IndexError.
+    path = tmp_path / "semicolon.pts"
+    path.write_bytes(b";\n")
+    with pytest.raises(ScanmeshError) as info:
+        scanmesh.read(path)
+    assert str(path) in str(info.value) and "\n" not in str(info.value)

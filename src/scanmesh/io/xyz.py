@@ -37,8 +37,14 @@ def _header_names(text: bytes) -> list[str]:
 
 
 def _is_header(text: bytes) -> bool:
-    """A first line is a header of column names when its first token is not a number."""
+    """A first line is a header of column names when its first token is not a number.
+
+    A line of separators only (``;``, ``,,``) holds no token and is no header: the table
+    parser then names it as a row without numbers.
+    """
     tokens = [t for t in SEPARATORS.split(text.strip()) if t]
+    if not tokens:
+        return False
     try:
         float(tokens[0])
     except ValueError:
