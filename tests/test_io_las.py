@@ -78,7 +78,7 @@ def test_truncated_and_garbage_files(written, tmp_path):
     assert "truncated" in str(exc.value)
     raw = paths["laz"].read_bytes()
     (tmp_path / "t.laz").write_bytes(raw[: len(raw) // 2])
-    with pytest.raises(FormatError, match="LAZ point data cannot be decompressed"):
+    with pytest.raises(FormatError, match="LAZ (chunk table|point data cannot be decompressed)"):
         scanmesh.read(tmp_path / "t.laz")
     (tmp_path / "g.las").write_bytes(b"not a las file at all" * 20)
     with pytest.raises(FormatError, match="LASF signature"):
@@ -94,3 +94,120 @@ def test_missing_laspy_names_the_extra(written, monkeypatch):
     with pytest.raises(MissingDependencyError, match="laspy") as exc:
         scanmesh.read(paths["las"])
     assert "pip install scanmesh[las]" in str(exc.value) and str(paths["las"]) in str(exc.value)
+
+
+# --- damaged LAS/LAZ headers and chunk tables (found by the reader fuzz run, issue 17) ---------------------
+# Each was an abort of the whole process (lazrs: "memory allocation of 30891082272 bytes failed",
+# exit 134), a hang or a MemoryError; each must be one FormatError naming the file. The reads run in a
+# child process so that a regression shows as a failed test, not as pytest itself aborting.
+
+def _bun_like_laz(tmp_path, *, chunk_size=None):
+    """A 361-point LAZ (bun4-sized) written by laspy; with ``chunk_size``, re-compressed in chunks of that many points."""
+    import io
+    import struct
+
+    lazrs = pytest.importorskip("lazrs")
+    rng = np.random.default_rng(361)
+    las = laspy.create(point_format=0, file_version="1.2")
+    las.x, las.y, las.z = (rng.uniform(-0.06, 0.09, 361) for _ in range(3))
+    buffer = io.BytesIO()
+    las.write(buffer, do_compress=True)
+    data = bytearray(buffer.getvalue())
+    offset = struct.unpack_from("<I", data, 96)[0]
+    if chunk_size is not None:
+        record = bytearray(lazrs.LazVlr.new_for_compression(0, 0).record_data())
+        at = data.find(bytes(record[:12]))
+        struct.pack_into("<I", record, 12, chunk_size)
+        data[at:at + len(record)] = record
+        points = bytearray(lazrs.compress_points(lazrs.LazVlr(bytes(record)), np.asarray(las.points.array).tobytes(), False))
+        struct.pack_into("<q", points, 0, struct.unpack_from("<q", points, 0)[0] + offset)
+        data[offset:] = points
+    table = struct.unpack_from("<q", data, offset)[0]
+    return data, offset, table
+
+
+def _vlr_at(data):
+    return bytes(data).find(b"laszip encoded") - 2 + 54  # the laszip VLR's record (after its 54-byte header)
+
+
+def _damaged_files(tmp_path):
+    import struct
+
+    files = {}
+
+    def put(name, data):
+        files[name] = tmp_path / name
+        files[name].write_bytes(bytes(data))
+
+    base, offset, table = _bun_like_laz(tmp_path)
+    d = bytearray(base)
+    struct.pack_into("<I", d, table + 4, 0xFFFFFFF0)  # chunk count: lazrs reserved 16 bytes a chunk (64 GB)
+    put("laz_chunk_count_4e9.laz", d)
+    d = bytearray(base)
+    struct.pack_into("<q", d, offset, offset + 40)  # chunk table offset into the compressed points
+    put("laz_chunk_table_offset_into_points.laz", d)
+    d = bytearray(base)
+    struct.pack_into("<I", d, _vlr_at(d) + 12, 0xFFFFFFFE)  # chunk size: lazrs sized a buffer by it (80 GB)
+    put("laz_chunk_size_4e9.laz", d)
+    d = bytearray(base)
+    d[table + 8:table + 12] = b"\xff\xff\xff\x7f"  # the coded entries: a chunk of ~2 GB
+    put("laz_chunk_bytes_garbage.laz", d)
+    d = bytearray(base)
+    struct.pack_into("<I", d, 107, 4_000_000_000)  # more points than the chunks can hold
+    put("laz_count_beyond_chunks.laz", d)
+    many, offset5, _ = _bun_like_laz(tmp_path, chunk_size=50)
+    d = bytearray(many)
+    struct.pack_into("<I", d, 100, 0xFFFFFFFF)  # VLR count: laspy looped over 4e9 VLRs (a hang)
+    put("laz_vlr_count_4e9.laz", d)
+    header = laspy.LasHeader(point_format=6, version="1.4")
+    las = laspy.LasData(header)
+    las.x, las.y, las.z = [0.0, 1.0], [0.0, 1.0], [0.0, 1.0]
+    plain = tmp_path / "plain.las"
+    las.write(plain)
+    d = bytearray(plain.read_bytes())
+    struct.pack_into("<I", d, 243, 1_000_000)  # EVLR count: laspy read 1e6 EVLRs from byte 0
+    put("las14_evlr_count_1e6.las", d)
+    d = bytearray(plain.read_bytes())
+    struct.pack_into("<I", d, 96, 0x7FFFFFFF)  # point offset 2 GB into a tiny file: laspy read it all
+    put("las_point_offset_2e9.las", d)
+    d = bytearray(plain.read_bytes())
+    struct.pack_into("<Q", d, 247, 2**40)  # the 1.4 count is the one laspy takes
+    put("las14_count_1e12.las", d)
+    return files
+
+
+def test_damaged_laz_chunk_tables_and_las_headers_are_one_error_each(tmp_path):
+    import json
+    import subprocess
+
+    files = _damaged_files(tmp_path)
+    script = (
+        "import json, sys, scanmesh\n"
+        "out = {}\n"
+        "for path in sys.argv[1:]:\n"
+        "    try:\n"
+        "        scanmesh.read(path)\n"
+        "        out[path] = 'read'\n"
+        "    except Exception as exc:\n"
+        "        out[path] = type(exc).__name__ + ': ' + str(exc)\n"
+        "print(json.dumps(out))\n"
+    )
+    run = subprocess.run([sys.executable, "-c", script, *map(str, files.values())], capture_output=True, text=True,
+                         timeout=120)
+    assert run.returncode == 0, run.stderr[-2000:]
+    results = json.loads(run.stdout)
+    for name, path in files.items():
+        text = results[str(path)]
+        assert text.startswith("FormatError: ") and str(path) in text and "\n" not in text, (name, text)
+    assert "chunks" in results[str(files["laz_chunk_count_4e9.laz"])]
+    assert "chunk size 4,294,967,294" in results[str(files["laz_chunk_size_4e9.laz"])]
+    assert "4,294,967,295 VLRs" in results[str(files["laz_vlr_count_4e9.laz"])]
+    assert "1,000,000 extended VLRs" in results[str(files["las14_evlr_count_1e6.las"])]
+    assert "1,099,511,627,776 points" in results[str(files["las14_count_1e12.las"])]
+
+
+def test_a_multi_chunk_laz_still_reads(tmp_path):
+    data, _, _ = _bun_like_laz(tmp_path, chunk_size=50)
+    path = tmp_path / "chunks.laz"
+    path.write_bytes(bytes(data))
+    assert len(scanmesh.read(path)) == 361

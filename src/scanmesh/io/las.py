@@ -29,35 +29,180 @@ def _laspy(path):
     return laspy
 
 
-def _check_header(path) -> bool:
-    """Check the fixed part of the LAS header before laspy reads it; True when the data is compressed.
+# Minimum point record sizes of LAS point formats 0..10 (bytes).
+_RECORD = (20, 28, 26, 34, 57, 63, 30, 36, 38, 59, 67)
+_HEADER = {0: 227, 1: 227, 2: 227, 3: 235, 4: 375}  # the header's size by minor version
+_VLR, _EVLR = 54, 60  # bytes of a VLR / extended VLR header
+# The most points LASzip fits in one compressed byte: 566 measured here (identical points,
+# 1e6-point chunks; 148 with the default 50,000-point chunks). A chunk table or chunk size
+# that needs more is corrupt, and is refused before the decoder allocates for it.
+MAX_POINTS_PER_BYTE = 1024
 
-    For uncompressed files the point records must fit in the file, so a truncated file
-    is named as such rather than by laspy's message.
+
+def _u(data: bytes, at: int, size: int) -> int:
+    return int.from_bytes(data[at:at + size], "little")
+
+
+def _bad(path, message: str, *, offset: int | None = None):
+    return FormatError(message, path=path, offset=offset, hint="the file is truncated or corrupt")
+
+
+def _check_header(path) -> bool:
+    """Check the LAS header, its VLRs and EVLRs, and for LAZ the chunk table, before laspy reads them.
+
+    True when the data is compressed. Everything laspy and lazrs size an allocation or a
+    loop by is checked against the file's size first: the header and VLR sizes, the
+    point offset, the VLR and EVLR counts and lengths, the point count times the record
+    size (LAS), and for LAZ the laszip VLR, the chunk table's offset and chunk count,
+    and each chunk's bytes and points (see :func:`_check_chunks`).
     """
     size = os.path.getsize(path)
     with open(path, "rb") as handle:
         head = handle.read(375)
-    if head[:4] != b"LASF":
-        raise FormatError("not a LAS file (it does not start with the LASF signature)", path=path)
-    if len(head) < 227:
-        raise FormatError(f"LAS header truncated: {len(head)} bytes, a LAS header has at least 227", path=path,
-                          hint="the file is truncated")
-    offset = int.from_bytes(head[96:100], "little")
-    point_format = head[104]
-    record = int.from_bytes(head[105:107], "little")
-    count = int.from_bytes(head[107:111], "little")
-    minor = head[25]
-    if minor >= 4 and len(head) >= 255 and count == 0:
-        count = int.from_bytes(head[247:255], "little")
-    compressed = bool(point_format & 0x80) or bool(point_format & 0x40)
-    if not compressed and offset + count * record > size:
-        raise FormatError(
-            f"header claims {count:,} points of {record} bytes after byte {offset:,} but the file has {size:,} bytes",
-            path=path,
-            hint="the file is truncated",
-        )
-    return compressed
+        if head[:4] != b"LASF":
+            raise FormatError("not a LAS file (it does not start with the LASF signature)", path=path)
+        if len(head) < 227:
+            raise FormatError(f"LAS header truncated: {len(head)} bytes, a LAS header has at least 227", path=path,
+                              hint="the file is truncated")
+        major, minor = head[24], head[25]
+        if major != 1 or minor not in _HEADER:
+            raise _bad(path, f"LAS version {major}.{minor} in the header; scanmesh reads LAS 1.0 to 1.4", offset=24)
+        header_size, offset, n_vlrs = _u(head, 94, 2), _u(head, 96, 4), _u(head, 100, 4)
+        if len(head) < _HEADER[minor]:
+            raise _bad(path, f"LAS {major}.{minor} header truncated: {len(head)} bytes of {_HEADER[minor]}")
+        if not _HEADER[minor] <= header_size <= offset <= size:
+            raise _bad(path, f"header size {header_size:,} and point data offset {offset:,} do not fit a LAS "
+                             f"{major}.{minor} file of {size:,} bytes (header at least {_HEADER[minor]})", offset=94)
+        point_format, record = head[104], _u(head, 105, 2)
+        compressed = bool(point_format & 0x80) or bool(point_format & 0x40)
+        fmt_id = point_format & 0x3F
+        if fmt_id >= len(_RECORD) or record < _RECORD[fmt_id]:
+            raise _bad(path, f"point format {fmt_id} with {record}-byte records is not a LAS point format", offset=104)
+        count = _u(head, 247, 8) if minor >= 4 else _u(head, 107, 4)  # what laspy takes
+        handle.seek(header_size)
+        vlrs = handle.read(offset - header_size)
+        laszip = _walk_vlrs(path, vlrs, n_vlrs, header_size)
+        if minor >= 4:
+            _check_evlrs(path, handle, _u(head, 235, 8), _u(head, 243, 4), offset, size)
+        if not compressed:
+            if offset + count * record > size:
+                raise FormatError(
+                    f"header claims {count:,} points of {record} bytes after byte {offset:,} but the file has {size:,} bytes",
+                    path=path,
+                    hint="the file is truncated",
+                )
+            return False
+        if laszip is None:
+            raise _bad(path, "compressed points but no laszip VLR describing them")
+        _check_chunks(path, handle, laszip, record=record, count=count, offset=offset, size=size)
+    return True
+
+
+def _walk_vlrs(path, vlrs: bytes, n_vlrs: int, start: int) -> tuple[bytes, int] | None:
+    """Walk ``n_vlrs`` VLRs in the bytes between the header and the points; the laszip VLR's record and offset."""
+    at, laszip = 0, None
+    for k in range(n_vlrs):
+        if at + _VLR > len(vlrs):
+            raise _bad(path, f"header claims {n_vlrs:,} VLRs but VLR {k + 1} does not fit before the point data "
+                             f"at byte {start + len(vlrs):,}", offset=start + at)
+        length = _u(vlrs, at + 20, 2)
+        if at + _VLR + length > len(vlrs):
+            raise _bad(path, f"VLR {k + 1} of {n_vlrs:,} ({length:,} bytes) runs past the start of the point data "
+                             f"at byte {start + len(vlrs):,}", offset=start + at + 20)
+        if vlrs[at + 2:at + 18].rstrip(b"\0") == b"laszip encoded" and _u(vlrs, at + 18, 2) == 22204:
+            laszip = (vlrs[at + _VLR:at + _VLR + length], start + at + _VLR)
+        at += _VLR + length
+    return laszip
+
+
+def _check_evlrs(path, handle, first: int, n: int, offset: int, size: int) -> None:
+    at = first
+    for k in range(n):
+        if at < offset or at + _EVLR > size:
+            raise _bad(path, f"header claims {n:,} extended VLRs from byte {first:,} but EVLR {k + 1} "
+                             f"does not fit in the file's {size:,} bytes", offset=235)
+        handle.seek(at + 20)
+        length = _u(handle.read(8), 0, 8)
+        if at + _EVLR + length > size:
+            raise _bad(path, f"extended VLR {k + 1} of {n:,} claims {length:,} bytes past the end of the file", offset=at + 20)
+        at += _EVLR + length
+
+
+def _check_chunks(path, handle, laszip: tuple[bytes, int], *, record: int, count: int, offset: int, size: int) -> None:
+    """Check the laszip VLR and the chunk table against the file before lazrs reads them.
+
+    The laszip VLR: compressor (2 pointwise-chunked, 3 layered-chunked: the ones lazrs
+    decodes), chunk size (points per chunk, or 2^32-1 for variable-sized chunks), the
+    items, whose sizes add up to the point record. The point data starts with the
+    chunk table's offset (int64; when it does not point past itself, the file's last 8
+    bytes hold it, as a streaming writer leaves it); the table has a version (uint32), a
+    chunk count (uint32) and arithmetic-coded entries (bytes, and points for variable
+    chunks). lazrs sizes its table by the chunk count and its buffers by the entries and
+    the chunk size, so: every chunk takes at least a byte, the chunks' bytes fit between
+    the offset and the table, no chunk holds more than MAX_POINTS_PER_BYTE points per
+    byte, and the chunks hold the header's point count.
+    """
+    vlr, at = laszip
+    if len(vlr) < 34:
+        raise _bad(path, f"laszip VLR of {len(vlr)} bytes; it has at least 34", offset=at)
+    compressor, chunk_size, n_items = _u(vlr, 0, 2), _u(vlr, 12, 4), _u(vlr, 32, 2)
+    if compressor not in (2, 3):
+        raise _bad(path, f"laszip compressor {compressor}; scanmesh decodes chunked LAZ (compressor 2 or 3)", offset=at)
+    if len(vlr) < 34 + 6 * n_items or n_items == 0:
+        raise _bad(path, f"laszip VLR lists {n_items:,} items in {len(vlr)} bytes", offset=at + 32)
+    item_bytes = sum(_u(vlr, 34 + 6 * i + 2, 2) for i in range(n_items))
+    if item_bytes != record:
+        raise _bad(path, f"laszip items of {item_bytes} bytes for {record}-byte point records", offset=at + 34)
+    variable = chunk_size == 0xFFFFFFFF
+    if chunk_size == 0:
+        raise _bad(path, "laszip chunk size 0", offset=at + 12)
+    if offset + 8 > size:
+        raise _bad(path, f"no room for the chunk table offset after byte {offset:,}", offset=offset)
+    handle.seek(offset)
+    table = int.from_bytes(handle.read(8), "little", signed=True)
+    if table <= offset:
+        handle.seek(size - 8)
+        table = int.from_bytes(handle.read(8), "little", signed=True)
+    start = offset + 8  # the first chunk
+    if not start <= table <= size - 8:
+        raise _bad(path, f"LAZ chunk table offset {table:,} is outside the point data (bytes {start:,} to {size - 8:,})",
+                   offset=offset)
+    handle.seek(table)
+    n_chunks = _u(handle.read(8), 4, 4)
+    available = table - start
+    if n_chunks > available or (n_chunks == 0 and count > 0):
+        raise _bad(path, f"LAZ chunk table lists {n_chunks:,} chunks for {count:,} points in {available:,} bytes",
+                   offset=table + 4)
+    if n_chunks == 0:
+        return
+    try:
+        import lazrs
+    except ImportError:
+        raise MissingDependencyError("reading LAZ needs a LAZ backend (lazrs)", path=path, hint=_HINT) from None
+    handle.seek(offset)
+    try:
+        entries = lazrs.read_chunk_table(handle, lazrs.LazVlr(vlr))
+    except (KeyboardInterrupt, SystemExit):
+        raise
+    except BaseException:  # lazrs's own error types, or a Rust panic; all mean "damaged"
+        raise _bad(path, "its LAZ chunk table does not decode", offset=table) from None
+    chunk_bytes = [b for _, b in entries]
+    points = [p for p, _ in entries]
+    if len(entries) != n_chunks or min(chunk_bytes) < 1 or sum(chunk_bytes) > available:
+        raise _bad(path, f"LAZ chunk table: {len(entries):,} chunks of {sum(chunk_bytes):,} bytes "
+                         f"in {available:,} bytes of point data", offset=table)
+    if variable:
+        if any(p > MAX_POINTS_PER_BYTE * b for p, b in entries):
+            raise _bad(path, "LAZ chunk table: a chunk holds more points than its bytes can encode", offset=table)
+        held = sum(points)
+    else:
+        if chunk_size > MAX_POINTS_PER_BYTE * sum(chunk_bytes):
+            raise _bad(path, f"laszip chunk size {chunk_size:,} points for {sum(chunk_bytes):,} bytes of chunks",
+                       offset=at + 12)
+        held = chunk_size * n_chunks
+    if count > held or count > MAX_POINTS_PER_BYTE * sum(chunk_bytes):
+        raise FormatError(f"header claims {count:,} points but the LAZ chunks hold at most {min(held, MAX_POINTS_PER_BYTE * sum(chunk_bytes)):,}",
+                          path=path, hint="the file is truncated or its header is wrong")
 
 
 _CHUNK = 1_000_000  # points decoded at a time
@@ -100,7 +245,9 @@ def read(path, *, drop_invalid: bool = False):
             chunks = [chunk for chunk in reader.chunk_iterator(_CHUNK)]
     except MemoryError:
         raise FormatError("not enough memory to decode the points", path=path) from None
-    except Exception as exc:  # laspy and its LAZ backends raise many types; all mean "cannot read"
+    except (KeyboardInterrupt, SystemExit):
+        raise
+    except BaseException as exc:  # laspy and lazrs raise many types (a Rust panic is a BaseException); all mean "cannot read"
         if isinstance(exc, laspy.errors.LazError) and "backend" in str(exc).lower():
             raise MissingDependencyError("reading LAZ needs a LAZ backend (lazrs)", path=path, hint=_HINT) from None
         what = "LAZ point data cannot be decompressed" if compressed else "not a readable LAS file"
