@@ -607,3 +607,14 @@ def test_cli_reports_one_line_error(put, capsys):
     assert main(["info", "--no-spacing", str(path)]) == 1
     err = capsys.readouterr().err.strip()
     assert err.count("\n") == 0 and str(path) in err and "byte" in err and "Traceback" not in err
+
+
+def test_range_grid_size_with_a_non_ascii_digit_is_a_format_error(tmp_path):
+    # fuzz finding (issue 17): str.isdigit() accepts '¹' (latin-1 0xB9), int() does not: a ValueError traceback
+    f = tmp_path / "grid_superscript_rows.ply"
+    f.write_bytes(b"ply\nformat ascii 1.0\nobj_info num_cols 1\nobj_info num_rows 1\xb9\nelement vertex 1\n"
+                  b"property float x\nproperty float y\nproperty float z\nelement range_grid 1\n"
+                  b"property list uchar int vertex_indices\nend_header\n0 0 0\n1 0\n")
+    with pytest.raises(FormatError, match="range_grid has 1 cells but obj_info says num_rows 1") as exc:
+        registry_read(f)
+    assert str(f) in str(exc.value) and "\n" not in str(exc.value)

@@ -204,3 +204,26 @@ def test_first_line_of_separators_only_is_one_error_not_index_error(tmp_path):
     with pytest.raises(ScanmeshError) as info:
         scanmesh.read(path)
     assert str(path) in str(info.value) and "\n" not in str(info.value)
+
+
+@pytest.mark.parametrize("text, line", [(b";\n0 0 0\n1 1 1\n", 1), (b"0 0 0\n;\n1 1 1\n", 2), (b",,\n0,0,0\n", 1),
+                                        (b"# c\n\n ; \n1 2 3\n", 3)])
+def test_a_row_of_separators_only_is_named_by_its_line_first_or_not(tmp_path, text, line):
+    # issue 17: a first row ';' said "the file holds no points", a later one "line 2: expected a number, got ';'"
+    path = tmp_path / "separators_only_row.pts"
+    path.write_bytes(text)
+    with pytest.raises(ScanmeshError, match=f"line {line}: expected a number, got '[;,]+'") as info:
+        scanmesh.read(path)
+    assert str(path) in str(info.value)
+
+
+@pytest.mark.parametrize("ext", [".xyz", ".pts", ".csv"])
+def test_blank_and_comment_lines_before_the_first_row_are_counted_once(tmp_path, ext):
+    # the table was parsed from byte 0 but numbered from the first row's line: "\n\n0 0 0\n;\n" said line 6, not 4
+    path = tmp_path / f"leading_blank_lines{ext}"
+    path.write_bytes(b"# comment\n\n0 0 0\n;\n" if ext != ".csv" else b"\n\n0,0,0\n1,x,2\n")
+    with pytest.raises(ScanmeshError, match="line 4: expected a number"):
+        scanmesh.read(path)
+    path.write_bytes(b"\n\nx y z\n1 2 3\n;\n" if ext != ".csv" else b"\n\nx,y,z\n1,2,3\n,\n")
+    with pytest.raises(ScanmeshError, match="line 5: expected a number"):
+        scanmesh.read(path)

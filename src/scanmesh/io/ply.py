@@ -310,7 +310,7 @@ def _grid_shape(hdr: _Header, path: str, lists: dict[str, str]) -> tuple[int, in
     if el is None or "num_rows" not in hdr.obj_info or "num_cols" not in hdr.obj_info:
         return None
     rows, cols = hdr.obj_info["num_rows"], hdr.obj_info["num_cols"]
-    if not (rows.isdigit() and cols.isdigit()) or int(rows) * int(cols) != el.count:
+    if not (rows.isascii() and rows.isdigit() and cols.isascii() and cols.isdigit()) or int(rows) * int(cols) != el.count:
         raise FormatError(
             f"range_grid has {el.count:,} cells but obj_info says num_rows {rows}, num_cols {cols}",
             path=path,

@@ -327,6 +327,8 @@ def table(path, buf, pos, line, *, max_rows=-1, ncols=-1, commas=False, what="da
     """
     if ncols < 0:
         ncols = _first_row_width(buf, pos, commas)
+        if ncols == 0 and first_lines(buf[pos:], 1):
+            ncols = 1  # a first row of separators only (';'): read_rows names its line, as for any later row
     if max_rows >= 0:
         check_fits(path, count=max_rows, item_bytes=2 * max(ncols, 1), available=len(buf) - pos + 1, what=f"{what} rows")
         capacity = max_rows

@@ -132,7 +132,7 @@ def read(path, *, drop_invalid: bool = False, columns=None):
     metadata = {"format": Path(path).suffix.lower().lstrip(".") or "xyz", "encoding": "ascii"}
     header = None
     expected = -1
-    pos = 0
+    pos = start  # at the first significant line, whose number is `line` (blank and comment lines before it counted once)
     if _is_header(first):
         header = _header_names(first)
         pos, line = end + 1, line + 1
