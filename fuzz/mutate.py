@@ -34,6 +34,68 @@ INSERTS = [b"\n", b"\r\n", b" ", b"\x00", b"\xff\xff\xff\xff", b"nan", b"inf", b
            b"FIELDS x y z\n", b"POINTS 4294967296\n", b"bmesh x.ply 0 0 0 0 0 0 0\n", b";", b",", b"\t"]
 
 
+# words a header may hold, per format family: swapped in for a header word
+KEYWORDS = {
+    "ply": [b"ply", b"format", b"ascii", b"binary_little_endian", b"binary_big_endian", b"1.0", b"2.0", b"element",
+            b"vertex", b"face", b"tristrips", b"range_grid", b"property", b"list", b"char", b"uchar", b"short", b"ushort",
+            b"int", b"uint", b"float", b"double", b"int8", b"uint8", b"int16", b"uint16", b"int32", b"uint32", b"float32",
+            b"float64", b"int64", b"x", b"y", b"z", b"nx", b"red", b"alpha", b"vertex_indices", b"vertex_index",
+            b"obj_info", b"num_rows", b"num_cols", b"comment", b"end_header"],
+    "pcd": [b"VERSION", b"FIELDS", b"COLUMNS", b"SIZE", b"TYPE", b"COUNT", b"WIDTH", b"HEIGHT", b"VIEWPOINT", b"POINTS",
+            b"DATA", b"ascii", b"binary", b"binary_compressed", b"binaryscompressed", b"F", b"U", b"I", b"1", b"2", b"3",
+            b"4", b"8", b"x", b"y", b"z", b"rgb", b"rgba", b"normal_x", b"curvature", b"_", b".7", b"0.7", b".5"],
+    "off": [b"OFF", b"COFF", b"NOFF", b"CNOFF", b"STOFF", b"4OFF", b"nOFF", b"OFF BINARY", b"3", b"4", b"0"],
+    "obj": [b"v", b"vn", b"vt", b"vp", b"f", b"l", b"p", b"o", b"g", b"s", b"usemtl", b"mtllib", b"#", b"1//1", b"1/1/1",
+            b"-1", b"0", b"-0"],
+    "stl": [b"solid", b"facet", b"normal", b"outer", b"loop", b"vertex", b"endloop", b"endfacet", b"endsolid"],
+    "text": [b"x", b"y", b"z", b"nx", b"r", b"g", b"b", b"//X", b"X", b"intensity", b"3", b"-3", b";", b",", b"x,y,z"],
+    "conf": [b"camera", b"bmesh", b"mesh", b"bun000.ply", b"#", b"0", b"1", b"nan"],
+}
+
+
+def _family(fmt: str) -> str:
+    for family in ("ply", "pcd", "off", "obj", "stl", "conf"):
+        if fmt.startswith(family):
+            return family
+    return "text"
+
+
+def _swap_word(rng: random.Random, fmt: str, data: bytearray, end: int) -> bool:
+    """Replace one word of the header with a keyword of the format (or delete, or repeat it)."""
+    words = list(re.finditer(rb"[^\s]+", bytes(data[:end])))
+    if not words or fmt in ("las", "laz", "stl-binary"):
+        return False
+    m = rng.choice(words)
+    choice = rng.random()
+    if choice < 0.7:
+        data[m.start():m.end()] = rng.choice(KEYWORDS[_family(fmt)])
+    elif choice < 0.85:
+        del data[m.start():m.end()]
+    else:
+        data[m.end():m.end()] = b" " + m.group()
+    return True
+
+
+def _line_edit(rng: random.Random, data: bytearray, end: int) -> bool:
+    """Delete, repeat or swap whole lines (header lines half the time)."""
+    limit = end if rng.random() < 0.5 else len(data)
+    starts = [0] + [i + 1 for i in range(min(limit, len(data))) if data[i] == 10]
+    if len(starts) < 2:
+        return False
+    k = rng.randrange(len(starts) - 1)
+    a, b = starts[k], starts[k + 1]
+    line = bytes(data[a:b])
+    choice = rng.random()
+    if choice < 0.4:
+        del data[a:b]
+    elif choice < 0.8:
+        data[a:a] = line * rng.choice([1, 1, 2, 100])
+    elif k + 2 < len(starts):
+        c = starts[k + 2]
+        data[a:c] = data[b:c] + line
+    return True
+
+
 def header_end(fmt: str, data: bytes) -> int:
     """Where the header (the part whose fields are aimed at) ends, in bytes."""
     if fmt.startswith("ply"):
@@ -182,7 +244,13 @@ def mutate(rng: random.Random, fmt: str, seed: bytes) -> tuple[bytes, list[str]]
             a, length = rng.randrange(n), rng.randrange(1, 33)
             data[pos:pos + length] = data[a:a + length]
             applied.append(f"splice@{pos}")
-        elif kind < 0.80:
+        elif kind < 0.63:
+            if _swap_word(rng, fmt, data, min(end, len(data))):
+                applied.append("header-word")
+        elif kind < 0.68:
+            if _line_edit(rng, data, min(end, len(data))):
+                applied.append("line-edit")
+        elif kind < 0.82:
             if fields and (rng.random() < 0.8 or fmt in ("las", "laz", "stl-binary")):
                 offset, size = rng.choice(fields)
                 if offset + size <= len(data):
@@ -190,7 +258,7 @@ def mutate(rng: random.Random, fmt: str, seed: bytes) -> tuple[bytes, list[str]]
                     applied.append(f"field@{offset}:{size}")
             elif _aim_text_header(rng, data, min(end, len(data))):
                 applied.append("header-number")
-        elif kind < 0.90:
+        elif kind < 0.91:
             _nan_payload(rng, fmt, data, min(end, len(data)))
             applied.append("nan-payload")
         elif n:

@@ -164,6 +164,11 @@ def _damaged_files(tmp_path):
     las.x, las.y, las.z = [0.0, 1.0], [0.0, 1.0], [0.0, 1.0]
     plain = tmp_path / "plain.las"
     las.write(plain)
+    las.write(tmp_path / "plain.laz")
+    d = bytearray((tmp_path / "plain.laz").read_bytes())
+    first_chunk = struct.unpack_from("<I", d, 96)[0] + 8
+    struct.pack_into("<I", d, first_chunk + 30 + 4, 0xD0000000)  # a layer size: lazrs allocated 3.5 GB for it
+    put("laz14_layer_size_3e9.laz", d)
     d = bytearray(plain.read_bytes())
     struct.pack_into("<I", d, 243, 1_000_000)  # EVLR count: laspy read 1e6 EVLRs from byte 0
     put("las14_evlr_count_1e6.las", d)
@@ -181,8 +186,10 @@ def test_damaged_laz_chunk_tables_and_las_headers_are_one_error_each(tmp_path):
     import subprocess
 
     files = _damaged_files(tmp_path)
-    script = (
-        "import json, sys, scanmesh\n"
+    script = (  # under an address-space bound of 1 GB more than the child maps: a bigger allocation fails (or aborts)
+        "import json, resource, sys, scanmesh, scanmesh.io.las, laspy, lazrs\n"
+        "mapped = int(open('/proc/self/statm').read().split()[0]) * resource.getpagesize()\n"
+        "resource.setrlimit(resource.RLIMIT_AS, (mapped + 2**30, resource.getrlimit(resource.RLIMIT_AS)[1]))\n"
         "out = {}\n"
         "for path in sys.argv[1:]:\n"
         "    try:\n"
@@ -200,6 +207,7 @@ def test_damaged_laz_chunk_tables_and_las_headers_are_one_error_each(tmp_path):
         text = results[str(path)]
         assert text.startswith("FormatError: ") and str(path) in text and "\n" not in text, (name, text)
     assert "chunks" in results[str(files["laz_chunk_count_4e9.laz"])]
+    assert "its layers claim 3,489,660,9" in results[str(files["laz14_layer_size_3e9.laz"])]
     assert "chunk size 4,294,967,294" in results[str(files["laz_chunk_size_4e9.laz"])]
     assert "4,294,967,295 VLRs" in results[str(files["laz_vlr_count_4e9.laz"])]
     assert "1,000,000 extended VLRs" in results[str(files["las14_evlr_count_1e6.las"])]

@@ -115,6 +115,41 @@ def _walk_vlrs(path, vlrs: bytes, n_vlrs: int, start: int) -> tuple[bytes, int] 
     return laszip
 
 
+# Layers per laszip item in a layered (LAS 1.4, compressor 3) chunk, by item type:
+# Point14 9 (channel/returns/xy, z, classification, flags, intensity, scan angle, user
+# data, point source, gps time), RGB14 1, RGBNIR14 2, Wavepacket14 1, Byte14 one per byte.
+_LAYERS = {10: 9, 11: 1, 12: 2, 13: 1}
+
+
+def _check_layers(path, handle, vlr: bytes, n_items: int, *, record: int, start: int, chunk_bytes: list[int]) -> None:
+    """Check each layered chunk's layer sizes against the chunk's bytes (lazrs allocates each layer's size).
+
+    A layered chunk holds its first point raw (``record`` bytes), the chunk's point
+    count (uint32), one uint32 size per layer of every item, then the layers.
+    """
+    layers = 0
+    for i in range(n_items):
+        kind, size = _u(vlr, 34 + 6 * i, 2), _u(vlr, 34 + 6 * i + 2, 2)
+        if kind == 14:
+            layers += size
+        elif kind in _LAYERS:
+            layers += _LAYERS[kind]
+        else:
+            return  # not a layered item: lazrs refuses the file before reading any layer
+    head = record + 4 + 4 * layers
+    at = start
+    for k, size in enumerate(chunk_bytes):
+        if size < head:
+            raise _bad(path, f"LAZ chunk {k + 1} of {len(chunk_bytes):,} has {size:,} bytes, too few for its "
+                             f"{layers} layer sizes", offset=at)
+        handle.seek(at + record + 4)
+        sizes = np.frombuffer(handle.read(4 * layers), dtype="<u4")
+        if len(sizes) < layers or head + int(sizes.sum(dtype=np.int64)) > size:
+            raise _bad(path, f"LAZ chunk {k + 1} of {len(chunk_bytes):,}: its layers claim "
+                             f"{int(sizes.sum(dtype=np.int64)):,} bytes in a {size:,}-byte chunk", offset=at + record + 4)
+        at += size
+
+
 def _check_evlrs(path, handle, first: int, n: int, offset: int, size: int) -> None:
     at = first
     for k in range(n):
@@ -200,6 +235,8 @@ def _check_chunks(path, handle, laszip: tuple[bytes, int], *, record: int, count
             raise _bad(path, f"laszip chunk size {chunk_size:,} points for {sum(chunk_bytes):,} bytes of chunks",
                        offset=at + 12)
         held = chunk_size * n_chunks
+    if compressor == 3:
+        _check_layers(path, handle, vlr, n_items, record=record, start=start, chunk_bytes=chunk_bytes)
     if count > held or count > MAX_POINTS_PER_BYTE * sum(chunk_bytes):
         raise FormatError(f"header claims {count:,} points but the LAZ chunks hold at most {min(held, MAX_POINTS_PER_BYTE * sum(chunk_bytes)):,}",
                           path=path, hint="the file is truncated or its header is wrong")
