@@ -43,13 +43,10 @@ def tempfile_dir() -> str:
     return os.path.join("/tmp", "scanmesh-fuzz")
 
 
-def hypothesis_files() -> list[str]:
-    return sorted(str(p.relative_to(ROOT)) for p in (ROOT / "tests").glob("test_*.py") if "from hypothesis" in p.read_text())
-
-
 def run_hypothesis(seed: int, extra: list[str]) -> int:
+    """The hypothesis tests only (hypothesis marks every @given test ``hypothesis``), with fresh random draws."""
     env = dict(os.environ, SCANMESH_HYPOTHESIS="explore")
-    command = [sys.executable, "-m", "pytest", "-q", f"--hypothesis-seed={seed}", *(extra or hypothesis_files())]
+    command = [sys.executable, "-m", "pytest", "-q", "-m", "hypothesis", f"--hypothesis-seed={seed}", *(extra or ["tests"])]
     print(f"fuzz: SCANMESH_HYPOTHESIS=explore {' '.join(command[1:])}", flush=True)
     return subprocess.call(command, env=env, cwd=ROOT)
 

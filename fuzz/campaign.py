@@ -26,8 +26,9 @@ from pathlib import Path
 from .mutate import mutate
 from .seeds import BIG_SHARE, FORMATS, Seed
 
-BASE_BUDGET = 256 * 2**20  # bytes of address space a case may add, plus PER_BYTE per byte of its file
+BASE_BUDGET = 64 * 2**20  # bytes of address space a case may add, plus PER_BYTE per byte of its file
 PER_BYTE = 64
+SLOW = 3.0  # seconds: a small seed's case that takes longer is a finding (quadratic work), short of a hang
 
 
 @dataclass
@@ -173,6 +174,10 @@ class Campaign:
         t = self.tally
         t.cases[case.fmt] += 1
         outcome = reply.get("outcome")
+        if outcome in ("ok", "error") and reply.get("seconds", 0) > SLOW and case.seed.small:
+            reply = dict(reply, outcome="finding", category="slow", type="slow", where=case.seed.name,
+                         problem=f"{reply['seconds']:.1f} s for a {len(case.data):,}-byte file")
+            outcome = "finding"
         if outcome == "error":
             t.errors[case.fmt] += 1
             return

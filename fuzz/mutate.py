@@ -78,20 +78,22 @@ def _swap_word(rng: random.Random, fmt: str, data: bytearray, end: int) -> bool:
 
 def _line_edit(rng: random.Random, data: bytearray, end: int) -> bool:
     """Delete, repeat or swap whole lines (header lines half the time)."""
-    limit = end if rng.random() < 0.5 else len(data)
-    starts = [0] + [i + 1 for i in range(min(limit, len(data))) if data[i] == 10]
-    if len(starts) < 2:
+    limit = min(end if rng.random() < 0.5 else len(data), len(data))
+    if limit < 2:
         return False
-    k = rng.randrange(len(starts) - 1)
-    a, b = starts[k], starts[k + 1]
+    pos = rng.randrange(limit)
+    a = data.rfind(b"\n", 0, pos) + 1
+    b = data.find(b"\n", pos)
+    b = len(data) if b < 0 else b + 1
     line = bytes(data[a:b])
     choice = rng.random()
     if choice < 0.4:
         del data[a:b]
     elif choice < 0.8:
         data[a:a] = line * rng.choice([1, 1, 2, 100])
-    elif k + 2 < len(starts):
-        c = starts[k + 2]
+    else:
+        c = data.find(b"\n", b)
+        c = len(data) if c < 0 else c + 1
         data[a:c] = data[b:c] + line
     return True
 
