@@ -51,6 +51,8 @@ def _where(tb) -> str:
 
 
 def run_case(path: str, *, conf: bool, cli: bool) -> dict:
+    import numpy as np
+
     import scanmesh
     from scanmesh.errors import ScanmeshError
 
@@ -61,6 +63,9 @@ def run_case(path: str, *, conf: bool, cli: bool) -> dict:
             warnings.simplefilter("ignore")
             obj = scanmesh.read_conf(path) if conf else scanmesh.read(path)
         reply["size"] = len(obj.scans) if conf else len(obj.points)
+        if conf and not all(np.isfinite(T).all() for T in [*obj.scans.values(), *([] if obj.camera is None else [obj.camera])]):
+            reply.update(outcome="finding", category="accepted", type="non-finite pose", where="conf",
+                         problem="a pose with NaN/Inf was accepted", message="")
     except ScanmeshError as exc:
         text = str(exc)
         reply.update(outcome="error", type=type(exc).__name__, message=text[:2000])

@@ -136,3 +136,44 @@ def test_bunny_scans_overlap_only_under_the_conf_poses(shared_data):
     for name, share in aligned.items():
         assert share >= (0.55 if name == "chin.ply" else 0.85), (name, share)
     assert max(unaligned.values()) <= 0.10, unaligned
+
+
+# --- found by the reader fuzz campaign (issue 17) -----------------------------------------------------
+
+@pytest.mark.parametrize("numbers, message", [
+    ("nan 0 0 0 0 0 1", "expected numbers"),          # a NaN translation was accepted
+    ("0 0 0 0 0 0 1_0", "expected numbers"),          # float() read '1_0' as 10
+    ("0 0 0 0 0 0 \u0661", "expected numbers"),       # and an Arabic-Indic one as 1
+    ("0 0 0 0 0 0 infinity", "expected numbers"),
+    ("0 0 0 0 0 0 1e400", "out of the float range"),
+    ("0 0 0 0 0 0 0", "quaternion is zero"),
+])
+def test_pose_numbers_are_plain_finite_decimals(tmp_path, numbers, message):
+    f = tmp_path / "bad_number.conf"
+    f.write_text(f"bmesh a.ply 0 0 0 0 0 0 1\nbmesh b.ply {numbers}\n", encoding="utf-8")
+    with pytest.raises(FormatError, match=message) as exc:
+        read_conf(f)
+    assert str(exc.value).startswith(f"{f}: line 2: ")
+
+
+@pytest.mark.parametrize("scale", [repr(2.0**700), repr(2.0**-700), repr(2.0**-1060)])
+def test_huge_and_tiny_quaternions_are_the_rotation_they_describe(tmp_path, scale):
+    # their squared norm overflowed (a numpy warning, then "zero or not finite") or underflowed to zero;
+    # a power-of-two multiple of (0, 1, 0, 1) gives exactly its rotation
+    f = tmp_path / "scaled_quaternion.conf"
+    f.write_text(f"bmesh a.ply 1 2 3 0 {scale} 0 {scale}\n")
+    import warnings
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        T = read_conf(f).scans["a.ply"]
+    np.testing.assert_array_equal(T, pose_to_transform([1, 2, 3], [0, 1, 0, 1]))
+
+
+def test_byte_order_mark_and_form_feed(tmp_path):
+    f = tmp_path / "bom.conf"
+    f.write_bytes(b"\xef\xbb\xbfbmesh a.ply 0 0 0 0 0 0 1\n\x0c\nbmesh b.ply 0 0 0 0 0 0 x\n")
+    with pytest.raises(FormatError, match="line 3: expected numbers"):  # the form feed does not end a line
+        read_conf(f)
+    f.write_bytes(b"\xef\xbb\xbfbmesh a.ply 0 0 0 0 0 0 1\n")
+    assert list(read_conf(f).scans) == ["a.ply"]

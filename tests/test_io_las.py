@@ -169,6 +169,9 @@ def _damaged_files(tmp_path):
     first_chunk = struct.unpack_from("<I", d, 96)[0] + 8
     struct.pack_into("<I", d, first_chunk + 30 + 4, 0xD0000000)  # a layer size: lazrs allocated 3.5 GB for it
     put("laz14_layer_size_3e9.laz", d)
+    d = bytearray((tmp_path / "plain.laz").read_bytes())
+    struct.pack_into("<H", d, _vlr_at(d) + 34, 11)  # item type Point14 -> RGB14 (6 bytes, not 30): lazrs misread the layers
+    put("laz14_item_type_rgb_for_point.laz", d)
     d = bytearray(plain.read_bytes())
     struct.pack_into("<I", d, 243, 1_000_000)  # EVLR count: laspy read 1e6 EVLRs from byte 0
     put("las14_evlr_count_1e6.las", d)
@@ -208,6 +211,7 @@ def test_damaged_laz_chunk_tables_and_las_headers_are_one_error_each(tmp_path):
         assert text.startswith("FormatError: ") and str(path) in text and "\n" not in text, (name, text)
     assert "chunks" in results[str(files["laz_chunk_count_4e9.laz"])]
     assert "its layers claim 3,489,660,9" in results[str(files["laz14_layer_size_3e9.laz"])]
+    assert "(type 11) of 30 bytes; that type has 6" in results[str(files["laz14_item_type_rgb_for_point.laz"])]
     assert "chunk size 4,294,967,294" in results[str(files["laz_chunk_size_4e9.laz"])]
     assert "4,294,967,295 VLRs" in results[str(files["laz_vlr_count_4e9.laz"])]
     assert "1,000,000 extended VLRs" in results[str(files["las14_evlr_count_1e6.las"])]

@@ -12,6 +12,7 @@ converted by the same rule (that reading is not checked on data).
 
 from __future__ import annotations
 
+import re
 from collections.abc import Mapping
 from dataclasses import dataclass
 
@@ -46,17 +47,26 @@ def _frozen(a: np.ndarray) -> np.ndarray:
     return a
 
 
+# A decimal number as the .conf files write them (ASCII digits only): Python's float() also takes
+# "1_0" (as 10), "\u0661" (Arabic-Indic one), "nan" and "infinity", none of which is a pose.
+_NUMBER = re.compile(r"[-+]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?", re.ASCII)
+
+
 def _pose(path, numbers: list[str], line: int) -> np.ndarray:
     if len(numbers) != 7:
         raise FormatError(f"expected 7 numbers (tx ty tz qx qy qz qw), got {len(numbers)}", path=path, line=line)
-    try:
-        values = [float(v) for v in numbers]
-    except ValueError:
-        raise FormatError(f"expected numbers, got {' '.join(numbers)!r}", path=path, line=line) from None
-    try:
-        return _frozen(pose_to_transform(values[:3], values[3:]))
-    except ValueError:
-        raise FormatError("the quaternion is zero or not finite", path=path, line=line) from None
+    if not all(_NUMBER.fullmatch(v) for v in numbers):
+        raise FormatError(f"expected numbers, got {' '.join(numbers)!r}", path=path, line=line)
+    values = np.array([float(v) for v in numbers])
+    if not np.isfinite(values).all():
+        raise FormatError(f"a number out of the float range in {' '.join(numbers)!r}", path=path, line=line)
+    t, q = values[:3], values[3:]
+    big = np.abs(q).max()
+    if big == 0:
+        raise FormatError("the quaternion is zero", path=path, line=line)
+    if not 2.0**-500 <= big <= 2.0**500:  # scale by a power of two (exact) so its norm neither overflows nor underflows
+        q = np.ldexp(q, -np.frexp(big)[1])
+    return _frozen(pose_to_transform(t, q))
 
 
 def read_conf(path) -> Conf:
@@ -66,14 +76,15 @@ def read_conf(path) -> Conf:
     a zero quaternion or a scan named twice, and for a file with no ``bmesh`` line.
     """
     try:
-        text = open(path, "rb").read().decode("utf-8")
+        with open(path, "rb") as handle:
+            text = handle.read().decode("utf-8").removeprefix("\ufeff")  # a byte-order mark, as some editors write
     except UnicodeDecodeError:
         raise FormatError("not a text file", path=str(path)) from None
     except OSError as exc:
         raise ScanmeshError(f"cannot read: {exc.strerror or exc}", path=str(path)) from None
     camera = None
     scans: dict[str, np.ndarray] = {}
-    for line, raw in enumerate(text.splitlines(), start=1):
+    for line, raw in enumerate(text.split("\n"), start=1):  # not splitlines(): it also breaks at \f, \x1c, \x85 ... which editors do not count
         tokens = raw.split("#", 1)[0].split()
         if not tokens:
             continue

@@ -115,6 +115,9 @@ def _walk_vlrs(path, vlrs: bytes, n_vlrs: int, start: int) -> tuple[bytes, int] 
     return laszip
 
 
+# Bytes of the laszip item types of fixed size: Point10, GpsTime, RGB12, Wavepacket13, Point14,
+# RGB14, RGBNIR14, Wavepacket14 (Byte and Byte14, types 0 and 14, take the size the VLR gives).
+_ITEM_SIZE = {6: 20, 7: 8, 8: 6, 9: 29, 10: 30, 11: 6, 12: 8, 13: 29}
 # Layers per laszip item in a layered (LAS 1.4, compressor 3) chunk, by item type:
 # Point14 9 (channel/returns/xy, z, classification, flags, intensity, scan angle, user
 # data, point source, gps time), RGB14 1, RGBNIR14 2, Wavepacket14 1, Byte14 one per byte.
@@ -185,6 +188,11 @@ def _check_chunks(path, handle, laszip: tuple[bytes, int], *, record: int, count
         raise _bad(path, f"laszip compressor {compressor}; scanmesh decodes chunked LAZ (compressor 2 or 3)", offset=at)
     if len(vlr) < 34 + 6 * n_items or n_items == 0:
         raise _bad(path, f"laszip VLR lists {n_items:,} items in {len(vlr)} bytes", offset=at + 32)
+    for i in range(n_items):  # lazrs sizes each item by its type, not by the size the VLR gives
+        kind, item_size = _u(vlr, 34 + 6 * i, 2), _u(vlr, 34 + 6 * i + 2, 2)
+        if _ITEM_SIZE.get(kind, item_size) != item_size or item_size == 0:
+            raise _bad(path, f"laszip item {i + 1} (type {kind}) of {item_size} bytes; that type has "
+                             f"{_ITEM_SIZE.get(kind, 'at least 1')}", offset=at + 34 + 6 * i)
     item_bytes = sum(_u(vlr, 34 + 6 * i + 2, 2) for i in range(n_items))
     if item_bytes != record:
         raise _bad(path, f"laszip items of {item_bytes} bytes for {record}-byte point records", offset=at + 34)
