@@ -63,6 +63,10 @@ def run_case(path: str, *, conf: bool, cli: bool) -> dict:
             warnings.simplefilter("ignore")
             obj = scanmesh.read_conf(path) if conf else scanmesh.read(path)
         reply["size"] = len(obj.scans) if conf else len(obj.points)
+        viewpoint = None if conf else getattr(obj, "viewpoint", None)
+        if viewpoint is not None and not np.isfinite(viewpoint).all():
+            reply.update(outcome="finding", category="accepted", type="non-finite viewpoint", where="viewpoint",
+                         problem="a NaN/Inf viewpoint was accepted", message="")
         if conf and not all(np.isfinite(T).all() for T in [*obj.scans.values(), *([] if obj.camera is None else [obj.camera])]):
             reply.update(outcome="finding", category="accepted", type="non-finite pose", where="conf",
                          problem="a pose with NaN/Inf was accepted", message="")

@@ -145,7 +145,7 @@ def test_bunny_scans_overlap_only_under_the_conf_poses(shared_data):
     ("0 0 0 0 0 0 1_0", "expected numbers"),          # float() read '1_0' as 10
     ("0 0 0 0 0 0 \u0661", "expected numbers"),       # and an Arabic-Indic one as 1
     ("0 0 0 0 0 0 infinity", "expected numbers"),
-    ("0 0 0 0 0 0 1e400", "out of the float range"),
+    ("0 0 0 0 0 0 1e400", "expected numbers"),
     ("0 0 0 0 0 0 0", "quaternion is zero"),
 ])
 def test_pose_numbers_are_plain_finite_decimals(tmp_path, numbers, message):

@@ -404,3 +404,32 @@ def _write(folder, data):
     path = folder / "f.pcd"
     path.write_bytes(data)
     return path
+
+
+def _with_viewpoint(tmp_path, viewpoint: str):
+    f = tmp_path / "viewpoint.pcd"
+    f.write_text(f"VERSION .7\nFIELDS x y z\nSIZE 4 4 4\nTYPE F F F\nCOUNT 1 1 1\nWIDTH 3\nHEIGHT 1\nVIEWPOINT {viewpoint}\n"
+                 "POINTS 3\nDATA ascii\n0 0 0\n1 0 0\n0 1 0\n", encoding="utf-8")
+    return f
+
+
+@pytest.mark.parametrize("viewpoint", ["nan 0 0 1 0 0 0", "1_0 0 0 1 0 0 0", "0 0 0 1e400 0 0 0",
+                                       "0 0 0 infinity 0 0 0"])
+def test_viewpoint_numbers_are_plain_finite_decimals(tmp_path, viewpoint):
+    # found with the fuzz campaign's .conf findings (issue 17): float() gave a NaN viewpoint, '1_0' as 10
+    f = _with_viewpoint(tmp_path, viewpoint)
+    with pytest.raises(FormatError, match="line 8: VIEWPOINT needs") as exc:
+        scanmesh.read(f)
+    assert str(f) in str(exc.value)
+
+
+def test_viewpoint_with_a_huge_quaternion_is_its_rotation(tmp_path):
+    # its squared norm overflowed: a numpy warning, then a refusal
+    import warnings
+
+    huge = repr(2.0**700)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        cloud = scanmesh.read(_with_viewpoint(tmp_path, f"1 2 3 {huge} {huge} 0 0"))
+    expected = scanmesh.read(_with_viewpoint(tmp_path, "1 2 3 1 1 0 0")).viewpoint
+    np.testing.assert_array_equal(cloud.viewpoint, expected)

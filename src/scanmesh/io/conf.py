@@ -52,21 +52,35 @@ def _frozen(a: np.ndarray) -> np.ndarray:
 _NUMBER = re.compile(r"[-+]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?", re.ASCII)
 
 
+def pose_numbers(tokens: list[str]) -> np.ndarray | None:
+    """The float64 values of ``tokens`` when each is a plain ASCII decimal within the float range, else None.
+
+    Shared by the ``.conf`` poses and the PCD ``VIEWPOINT``.
+    """
+    if not all(_NUMBER.fullmatch(v) for v in tokens):
+        return None
+    values = np.array([float(v) for v in tokens])
+    return values if np.isfinite(values).all() else None
+
+
+def scaled_quaternion(q: np.ndarray) -> np.ndarray | None:
+    """``q (4,)`` times a power of two (exact, the same rotation) so its norm neither overflows nor underflows; None if zero."""
+    big = np.abs(q).max()
+    if big == 0:
+        return None
+    return q if 2.0**-500 <= big <= 2.0**500 else np.ldexp(q, -np.frexp(big)[1])
+
+
 def _pose(path, numbers: list[str], line: int) -> np.ndarray:
     if len(numbers) != 7:
         raise FormatError(f"expected 7 numbers (tx ty tz qx qy qz qw), got {len(numbers)}", path=path, line=line)
-    if not all(_NUMBER.fullmatch(v) for v in numbers):
-        raise FormatError(f"expected numbers, got {' '.join(numbers)!r}", path=path, line=line)
-    values = np.array([float(v) for v in numbers])
-    if not np.isfinite(values).all():
-        raise FormatError(f"a number out of the float range in {' '.join(numbers)!r}", path=path, line=line)
-    t, q = values[:3], values[3:]
-    big = np.abs(q).max()
-    if big == 0:
+    values = pose_numbers(numbers)
+    if values is None:
+        raise FormatError(f"expected numbers (finite decimals), got {' '.join(numbers)!r}", path=path, line=line)
+    q = scaled_quaternion(values[3:])
+    if q is None:
         raise FormatError("the quaternion is zero", path=path, line=line)
-    if not 2.0**-500 <= big <= 2.0**500:  # scale by a power of two (exact) so its norm neither overflows nor underflows
-        q = np.ldexp(q, -np.frexp(big)[1])
-    return _frozen(pose_to_transform(t, q))
+    return _frozen(pose_to_transform(values[:3], q))
 
 
 def read_conf(path) -> Conf:

@@ -27,6 +27,7 @@ from ..errors import FormatError, InvalidDataError
 from ..transforms import matrix_to_quaternion, quaternion_to_matrix, rigid
 from . import lzf
 from .atomic import atomic_output
+from .conf import pose_numbers, scaled_quaternion
 from .validate import check_fits, finish
 from .text import colors_to_uint8, load_bytes, table, write_rows
 
@@ -135,12 +136,12 @@ def parse_header(path, buf: np.ndarray) -> Header:
     viewpoint = None
     if "VIEWPOINT" in entries:
         values, line = entries["VIEWPOINT"]
-        try:
-            tx, ty, tz, qw, qx, qy, qz = (float(v) for v in values)
-            viewpoint = rigid(quaternion_to_matrix([qx, qy, qz, qw]), [tx, ty, tz])
-        except ValueError:
-            raise FormatError(f"VIEWPOINT needs tx ty tz qw qx qy qz with a non-zero quaternion, got {' '.join(values)!r}",
-                              path=path, line=line) from None
+        numbers = pose_numbers(values) if len(values) == 7 else None  # plain finite decimals: float() took 'nan', '1_0'
+        q = None if numbers is None else scaled_quaternion(numbers[[4, 5, 6, 3]])
+        if q is None:
+            raise FormatError(f"VIEWPOINT needs tx ty tz qw qx qy qz (finite, a non-zero quaternion), got {' '.join(values)!r}",
+                              path=path, line=line)
+        viewpoint = rigid(quaternion_to_matrix(q), numbers[:3])
     values, line = entries["DATA"]
     encoding = values[0].lower() if len(values) == 1 else ""
     if encoding not in _ENCODINGS:
