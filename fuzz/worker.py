@@ -80,6 +80,8 @@ def run_case(path: str, *, conf: bool, cli: bool) -> dict:
             problem = "message is not one line"
         elif path not in text:
             problem = "message does not name the file"
+        elif not text.isprintable():
+            problem = "message holds control characters (a terminal would interpret them)"
         if problem:
             reply.update(outcome="finding", category=problem.split(":")[0].split(" ")[0], problem=problem,
                          where=_where(exc.__traceback__), traceback="".join(traceback.format_exception(exc)))

@@ -197,3 +197,22 @@ def test_fuzz_text_readers_only_raise_scanmesh_errors(tmp_path, ext, edits, cut,
         scanmesh.read(f)
     except ScanmeshError as exc:
         assert "\n" not in str(exc) and str(f) in str(exc)
+
+
+@pytest.mark.parametrize("name, data", [
+    ("control_chars_pcd_type.pcd", b"VERSION .7\nFIELDS x y z\nSIZE 4 4 4\nTYPE \x1b[31m F F\nCOUNT 1 1 1\nWIDTH 1\nDATA ascii\n0 0 0\n"),
+    ("control_chars_xyz_header.xyz", b"x\x01 y\x07 z\x1b\n0 0 0\n"),
+    ("control_chars_ply_element.ply", b"ply\nformat ascii 1.0\nelement vertex 1\nproperty float x\nproperty float y\n"
+                                      b"property float z\nelement \x1b]0;owned\x07 1\nproperty float w\nend_header\n0 0 0\n"),
+])
+def test_control_characters_from_the_file_are_escaped_in_the_message(tmp_path, capsys, name, data):
+    # fuzz finding (issue 17): readers quoted header words raw, so an error line could carry ESC/BEL/NUL to the terminal
+    path = tmp_path / name
+    path.write_bytes(data)
+    with pytest.raises(ScanmeshError) as exc:
+        scanmesh.read(path)
+    text = str(exc.value)
+    assert text.isprintable() and str(path) in text and ("\\x1b" in text or "\\x01" in text)
+    assert main(["info", str(path)]) == 1
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and err.rstrip("\n").isprintable()

@@ -227,3 +227,15 @@ def test_blank_and_comment_lines_before_the_first_row_are_counted_once(tmp_path,
     path.write_bytes(b"\n\nx y z\n1 2 3\n;\n" if ext != ".csv" else b"\n\nx,y,z\n1,2,3\n,\n")
     with pytest.raises(ScanmeshError, match="line 5: expected a number"):
         scanmesh.read(path)
+
+
+@pytest.mark.parametrize("ext", [".xyz", ".pts"])
+def test_old_mac_line_ends_are_refused_not_misread(tmp_path, ext):
+    # a lone CR was a blank to the table parser: "0 0 0\r1 0 0\r0 1 0\r" read as one point with 6 attributes,
+    # "3\r0 0 0\r..." as one point (3, 0, 0)
+    path = tmp_path / f"cr_line_ends{ext}"
+    path.write_bytes(b"3\r0 0 0\r1 0 0\r0 1 0\r" if ext == ".pts" else b"0 0 0\r1 0 0\r0 1 0\r")
+    with pytest.raises(ScanmeshError, match="line 1: a carriage return without a line feed"):
+        scanmesh.read(path)
+    path.write_bytes(b"0 0 0\r\n1 0 0\r\n0 1 0\r")  # CRLF, and a CR at the very end
+    assert len(scanmesh.read(path)) == 3

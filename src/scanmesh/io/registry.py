@@ -78,12 +78,28 @@ def read(path: str | os.PathLike, **options):
         raise ScanmeshError("is not a regular file (a pipe or device?)", path=str(path), hint="copy it to a file first")
     try:
         return module.read(path, **options)
-    except ScanmeshError:
+    except ScanmeshError as exc:
+        _printable(exc)
         raise
     except MemoryError:
         raise ScanmeshError("not enough memory to read this file", path=str(path)) from None
     except OSError as exc:
         raise ScanmeshError(f"cannot read: {exc.strerror or exc}", path=str(path)) from None
+
+
+def _escaped(text: str) -> str:
+    return "".join(c if c.isprintable() else repr(c)[1:-1] for c in text)
+
+
+def _printable(exc: ScanmeshError) -> None:
+    """Escape control characters a reader quoted from the file (``\\x1b``, ``\\x00``) in ``exc``'s message and hint.
+
+    The message is printed on a terminal, which would act on them.
+    """
+    if not str(exc).isprintable():
+        exc.message = _escaped(exc.message)
+        exc.hint = None if exc.hint is None else _escaped(exc.hint)
+        exc.args = (str(exc),)
 
 
 def write(path: str | os.PathLike, obj, **options) -> None:

@@ -114,6 +114,22 @@ def _assemble(path, values: np.ndarray, names: list[str], *, drop_invalid: bool,
                   metadata=metadata, drop_invalid=drop_invalid)
 
 
+def _check_line_ends(path, buf: np.ndarray) -> None:
+    """Refuse carriage returns that end lines on their own (classic Mac OS files).
+
+    The table parser takes a lone CR for a blank, so ``0 0 0\\r1 0 0\\r`` would read as one
+    row of six numbers: refused rather than misread.
+    """
+    cr = np.flatnonzero(buf[:-1] == 13)  # one at the very end of the file ends nothing
+    if len(cr) == 0:
+        return
+    lone = cr[buf[cr + 1] != 10]
+    if len(lone):
+        line = int(np.count_nonzero(buf[: lone[0]] == 10)) + 1
+        raise FormatError("a carriage return without a line feed ends a line (old Mac OS line ends)", path=path,
+                          line=line, hint="convert the line ends to LF or CRLF")
+
+
 def read(path, *, drop_invalid: bool = False, columns=None):
     """Read a text point table: a :class:`~scanmesh.geometry.PointCloud`.
 
@@ -123,6 +139,7 @@ def read(path, *, drop_invalid: bool = False, columns=None):
     ``encoding`` "ascii", ``columns`` (what each column was taken as).
     """
     buf = load_bytes(path)
+    _check_line_ends(path, buf)
     lines = first_lines(buf, 2)
     if not lines:
         raise FormatError("the file holds no data lines", path=path)
