@@ -223,3 +223,17 @@ def test_a_multi_chunk_laz_still_reads(tmp_path):
     path = tmp_path / "chunks.laz"
     path.write_bytes(bytes(data))
     assert len(scanmesh.read(path)) == 361
+
+
+def test_a_chunk_size_far_beyond_the_points_decodes_only_the_points(tmp_path):
+    # fuzz finding: a chunk size of 3,261,264 for 361 points made lazrs's reader size a buffer by the chunk
+    # size (98 MB for a 5 KB file); the chunks are now decoded with the header's exact count
+    import struct
+
+    data, _, _ = _bun_like_laz(tmp_path)
+    reference = tmp_path / "reference.laz"
+    reference.write_bytes(bytes(data))
+    struct.pack_into("<I", data, _vlr_at(data) + 12, 800_000)
+    path = tmp_path / "chunk_size_800000_for_361_points.laz"
+    path.write_bytes(bytes(data))
+    np.testing.assert_array_equal(scanmesh.read(path).points, scanmesh.read(reference).points)

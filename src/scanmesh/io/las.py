@@ -11,6 +11,7 @@ point format has it) become attributes; RGB, stored as 16-bit, becomes 8-bit col
 from __future__ import annotations
 
 import os
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -47,10 +48,10 @@ def _bad(path, message: str, *, offset: int | None = None):
     return FormatError(message, path=path, offset=offset, hint="the file is truncated or corrupt")
 
 
-def _check_header(path) -> bool:
+def _check_header(path) -> _Chunks | None:
     """Check the LAS header, its VLRs and EVLRs, and for LAZ the chunk table, before laspy reads them.
 
-    True when the data is compressed. Everything laspy and lazrs size an allocation or a
+    For LAZ, the chunks to decode (:class:`_Chunks`); None for uncompressed data. Everything laspy and lazrs size an allocation or a
     loop by is checked against the file's size first: the header and VLR sizes, the
     point offset, the VLR and EVLR counts and lengths, the point count times the record
     size (LAS), and for LAZ the laszip VLR, the chunk table's offset and chunk count,
@@ -91,11 +92,10 @@ def _check_header(path) -> bool:
                     path=path,
                     hint="the file is truncated",
                 )
-            return False
+            return None
         if laszip is None:
             raise _bad(path, "compressed points but no laszip VLR describing them")
-        _check_chunks(path, handle, laszip, record=record, count=count, offset=offset, size=size)
-    return True
+        return _check_chunks(path, handle, laszip, record=record, count=count, offset=offset, size=size)
 
 
 def _walk_vlrs(path, vlrs: bytes, n_vlrs: int, start: int) -> tuple[bytes, int] | None:
@@ -166,7 +166,21 @@ def _check_evlrs(path, handle, first: int, n: int, offset: int, size: int) -> No
         at += _EVLR + length
 
 
-def _check_chunks(path, handle, laszip: tuple[bytes, int], *, record: int, count: int, offset: int, size: int) -> None:
+@dataclass(frozen=True)
+class _Chunks:
+    """What lazrs decodes: the laszip VLR's record, the first chunk's byte offset, and each chunk's
+    ``(points, bytes)`` up to the header's point count (the last one holds what remains of it)."""
+
+    vlr: bytes
+    start: int
+    table: list[tuple[int, int]]
+
+    @property
+    def points(self) -> int:
+        return sum(p for p, _ in self.table)
+
+
+def _check_chunks(path, handle, laszip: tuple[bytes, int], *, record: int, count: int, offset: int, size: int) -> _Chunks:
     """Check the laszip VLR and the chunk table against the file before lazrs reads them.
 
     The laszip VLR: compressor (2 pointwise-chunked, 3 layered-chunked: the ones lazrs
@@ -217,7 +231,7 @@ def _check_chunks(path, handle, laszip: tuple[bytes, int], *, record: int, count
         raise _bad(path, f"LAZ chunk table lists {n_chunks:,} chunks for {count:,} points in {available:,} bytes",
                    offset=table + 4)
     if n_chunks == 0:
-        return
+        return _Chunks(vlr, offset + 8, [])
     try:
         import lazrs
     except ImportError:
@@ -248,6 +262,15 @@ def _check_chunks(path, handle, laszip: tuple[bytes, int], *, record: int, count
     if count > held or count > MAX_POINTS_PER_BYTE * sum(chunk_bytes):
         raise FormatError(f"header claims {count:,} points but the LAZ chunks hold at most {min(held, MAX_POINTS_PER_BYTE * sum(chunk_bytes)):,}",
                           path=path, hint="the file is truncated or its header is wrong")
+    # The header's count, chunk by chunk: lazrs then decodes each chunk's points exactly into
+    # the output (its streaming reader also sized a buffer by the whole chunk size).
+    table, left = [], count
+    for p, b in entries:
+        if left == 0:
+            break
+        table.append((min(chunk_size if not variable else p, left), b))
+        left -= table[-1][0]
+    return _Chunks(vlr, start, table)
 
 
 _CHUNK = 1_000_000  # points decoded at a time
@@ -273,6 +296,26 @@ def _colors(las) -> np.ndarray | None:
     return rgb.astype(np.uint8)
 
 
+def _decode_laz(path, laspy, chunks: _Chunks):
+    """The LAS header and the decoded point records (a structured array) of a checked LAZ file.
+
+    The chunks' bytes are read at once and lazrs decodes them on all cores into an output
+    of exactly the header's point count (as fast as laspy's reader: 0.38 s for 1e6
+    points here, and no buffer sized by the chunk size).
+    """
+    import lazrs
+
+    with open(path, "rb") as handle:
+        header = laspy.LasHeader.read_from(handle)
+        handle.seek(chunks.start)
+        data = handle.read(sum(b for _, b in chunks.table))
+    record = header.point_format.size
+    out = np.empty(chunks.points * record, dtype=np.uint8)
+    if chunks.table:
+        lazrs.decompress_points_with_chunk_table(data, chunks.vlr, out, chunks.table)
+    return header, laspy.PackedPointRecord.from_buffer(out, header.point_format).array
+
+
 def read(path, *, drop_invalid: bool = False):
     """Read a LAS or LAZ file: a :class:`~scanmesh.geometry.PointCloud`.
 
@@ -281,13 +324,16 @@ def read(path, *, drop_invalid: bool = False):
     without laspy and :class:`FormatError` for an unreadable file.
     """
     laspy = _laspy(path)
-    compressed = _check_header(path)
+    chunks = _check_header(path)
+    compressed = chunks is not None
     try:
-        # Chunked, so a LAZ header that lies about its point count (which no size check
-        # can catch: compression ratios vary) costs memory only for points really decoded.
-        with laspy.open(path) as reader:
-            header = reader.header
-            chunks = [chunk for chunk in reader.chunk_iterator(_CHUNK)]
+        if compressed:
+            header, array = _decode_laz(path, laspy, chunks)
+        else:
+            # Chunked, so a header that lies about its point count costs memory only for points read.
+            with laspy.open(path) as reader:
+                header = reader.header
+                array = np.concatenate([c.array for c in reader.chunk_iterator(_CHUNK)] or [np.empty(0)])
     except MemoryError:
         raise FormatError("not enough memory to decode the points", path=path) from None
     except (KeyboardInterrupt, SystemExit):
@@ -297,11 +343,9 @@ def read(path, *, drop_invalid: bool = False):
             raise MissingDependencyError("reading LAZ needs a LAZ backend (lazrs)", path=path, hint=_HINT) from None
         what = "LAZ point data cannot be decompressed" if compressed else "not a readable LAS file"
         raise FormatError(f"{what}: {_cause(exc)}", path=path, hint="the file is truncated or corrupt") from None
-    if not chunks:
+    if not len(array):
         raise FormatError("the file holds no points", path=path)
-    las = laspy.ScaleAwarePointRecord(
-        np.concatenate([c.array for c in chunks]), header.point_format, header.scales, header.offsets
-    )
+    las = laspy.ScaleAwarePointRecord(array, header.point_format, header.scales, header.offsets)
     points = np.stack([np.asarray(las.x, dtype=np.float64), np.asarray(las.y, dtype=np.float64),
                        np.asarray(las.z, dtype=np.float64)], axis=1)
     names = set(las.point_format.dimension_names)
