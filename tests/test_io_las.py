@@ -237,3 +237,23 @@ def test_a_chunk_size_far_beyond_the_points_decodes_only_the_points(tmp_path):
     path = tmp_path / "chunk_size_800000_for_361_points.laz"
     path.write_bytes(bytes(data))
     np.testing.assert_array_equal(scanmesh.read(path).points, scanmesh.read(reference).points)
+
+
+@pytest.mark.parametrize("point_format, version", [(0, "1.2"), (1, "1.3"), (3, "1.2"), (6, "1.4"), (7, "1.4"), (8, "1.4")])
+def test_laz_reads_as_its_las_in_every_point_format_with_extra_bytes(tmp_path, point_format, version):
+    # the LAZ path decodes the checked chunk table itself: two chunks (50,000 + 1,000 points), pointwise and
+    # layered items, laszip Byte items for the extra bytes
+    pytest.importorskip("lazrs")
+    rng = np.random.default_rng(point_format)
+    header = laspy.LasHeader(point_format=point_format, version=version)
+    header.add_extra_dims([laspy.ExtraBytesParams("height", "f8"), laspy.ExtraBytesParams("flag", "u1")])
+    las = laspy.LasData(header)
+    n = 51_000
+    las.x, las.y, las.z = rng.uniform(0, 100, n), rng.uniform(0, 100, n), rng.uniform(0, 10, n)
+    las.intensity = rng.integers(0, 65535, n)
+    las.write(tmp_path / "a.las")
+    las.write(tmp_path / "a.laz")
+    a, b = scanmesh.read(tmp_path / "a.laz"), scanmesh.read(tmp_path / "a.las")
+    np.testing.assert_array_equal(a.points, b.points)
+    np.testing.assert_array_equal(a.attributes["intensity"], b.attributes["intensity"])
+    assert len(a) == n and a.metadata["point_format"] == point_format
