@@ -9,10 +9,15 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import os
 import sys
 import warnings
 
-VERBS = ["info", "convert", "triangulate", "hull", "emst", "reconstruct", "smooth", "compare", "align", "synth", "render", "report", "demo"]
+VERBS = [
+    "info", "convert", "triangulate", "hull", "emst", "reconstruct", "smooth", "compare", "align", "synth", "render",
+    "report", "demo", "precompile",
+]
+JIT_LOG = "SCANMESH_JIT_LOG"  # set: say on stderr at exit what numba compiled (for benchmarks and tests)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -40,11 +45,22 @@ def main(argv: list[str] | None = None) -> int:
     if args.verb is None:
         parser.print_help()
         return 2
-    from ..errors import ScanmeshError
+    from ..compile_watch import watch
     from ..progress import Progress
 
     if args.quiet:
         Progress.enabled_default = False
+    with watch(announce=not args.quiet and sys.stderr.isatty()) as compiles:
+        status = _run(args)
+    if os.environ.get(JIT_LOG):
+        print(f"scanmesh {args.verb}: {compiles.summary()}", file=sys.stderr)
+    return status
+
+
+def _run(args) -> int:
+    """The verb's ``run``, its failures turned into one error line and an exit status."""
+    from ..errors import ScanmeshError
+
     # Readers and kernels detect NaN/overflow themselves and say so in one line; numpy's
     # own RuntimeWarnings would only add noise with source lines on stderr.
     warnings.filterwarnings("ignore", category=RuntimeWarning)

@@ -296,10 +296,18 @@ def delaunay_rings(points, normals, rows, nbr, radius=None, *, cos_normal: float
 @njit(cache=True, inline="always")
 def _incircle_sos(ax, ay, bx, by, cx, cy, dx, dy, ga, gb, gc, gd):
     """Sign of ``incircle(a, b, c, d)`` with lifts ``|x|^2 + eps^(g)``: the lowest global index
-    decides a tie, through the cofactor of its lift in the 4x4 lifted determinant."""
+    decides a tie (:func:`_incircle_tie`)."""
     det = incircle_xy(ax, ay, bx, by, cx, cy, dx, dy)
     if det != 0.0:
         return det
+    return _incircle_tie(ax, ay, bx, by, cx, cy, dx, dy, ga, gb, gc, gd)
+
+
+@njit(cache=True)
+def _incircle_tie(ax, ay, bx, by, cx, cy, dx, dy, ga, gb, gc, gd):
+    """The sign a cocircular ``a, b, c, d`` take from the cofactor of the lowest global
+    index's lift in the 4x4 lifted determinant. Out of line: ties are rare, and inlined
+    its four orientation tests would be compiled into every call site again."""
     # rows a, b, c, d of det[x, y, x^2+y^2, 1]; raising row r's lift adds (-1)^r minor_r
     order = np.empty(4, np.int64)
     order[0] = ga

@@ -1,0 +1,206 @@
+"""Fill numba's on-disk cache for every verb at once, on several processes.
+
+Each kernel compiles on its first call in a process whose cache lacks it; measured on
+2 vCPUs, that is 31 s of a horse reconstruction's 32 s and 45 s of the demo's 48 s.
+:func:`precompile` pays it once, after an install (``./dev`` runs it; ``scanmesh
+precompile`` after a pip install): it writes a few small synthetic scans, then runs every
+CLI verb on them in ``workers`` processes, each compiling its share into the cache the
+later runs load. The inputs take the same paths as real files (read from disk, through
+the CLI), so the kernels compile for the argument types real runs give them; the
+benchmark ``bench_first_call`` checks that runs on the shared data then compile nothing.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import io
+import os
+import tempfile
+import time
+from concurrent.futures import ProcessPoolExecutor
+from multiprocessing import get_context
+from pathlib import Path
+
+# Each job: the verbs it runs, in order ({d} is the folder of the inputs).
+JOBS: dict[str, list[str]] = {
+    "surface": [
+        "reconstruct {d}/blob_000.ply {d}/blob_001.ply {d}/blob_002.ply --conf {d}/blob.conf -o {d}/out/merged.ply",
+        "reconstruct {d}/points.xyz -o {d}/out/points.ply --smooth taubin:2",
+        "reconstruct {d}/points_normals.ply -o {d}/out/points_normals.ply --method surface",
+    ],
+    "align": [
+        "align {d}/blob_000.ply {d}/blob_001.ply {d}/blob_002.ply -o {d}/out/poses.conf --truth {d}/blob.conf",
+        "align {d}/blob_000.ply {d}/blob_001.ply -o {d}/out/refined.conf --init {d}/blob.conf",
+        "reconstruct {d}/blob_000.ply {d}/blob_001.ply -o {d}/out/aligned.ply",
+    ],
+    "range": [
+        "reconstruct {d}/blob_000.ply -o {d}/out/range.ply",
+        "reconstruct {d}/sphere_000.ply -o {d}/out/pinhole.ply",
+        "reconstruct {d}/sphere.pcd -o {d}/out/organized.ply",
+        "render {d}/out/range.ply -o {d}/out/range.png --width 64 --height 48",
+        "render {d}/blob_000.ply -o {d}/out/cloud.png --width 64 --height 48 --ortho --flat",
+        "render {d}/blob_truth.ply -o {d}/out/edges.png --width 64 --height 48 --edges --up z",
+    ],
+    "plane": [
+        "triangulate {d}/blob_000.ply -o {d}/out/dnc.ply",
+        "triangulate {d}/blob_000.ply -o {d}/out/incremental.ply --method incremental --plane pca",
+        "triangulate {d}/blob_000.ply -o {d}/out/layers.ply --method layers",
+        "hull {d}/points.xyz -o {d}/out/hull.csv",
+        "hull {d}/blob_000.ply -o {d}/out/monotone.csv --method monotone --collinear --plane pca",
+        "hull {d}/blob_000.ply -o {d}/out/layers_hull.ply --layers",
+        "emst {d}/blob_000.ply -o {d}/out/kruskal.csv",
+        "emst {d}/blob_000.ply -o {d}/out/prim.csv --method prim",
+        "emst {d}/blob_000.ply -o {d}/out/xy.csv --xy",
+    ],
+    "mesh": [
+        "smooth {d}/blob_truth.ply -o {d}/out/taubin.ply",
+        "smooth {d}/blob_truth.ply -o {d}/out/laplacian.ply --method laplacian --iterations 2",
+        "smooth {d}/blob_truth.ply -o {d}/out/cotangent.ply --method cotangent --iterations 2",
+        "compare {d}/out/taubin.ply {d}/blob_truth.ply --samples 2000",
+        "compare {d}/blob_truth.ply {d}/blob_truth.stl --samples 2000 --json",
+    ],
+    "surface_back": [],  # the repair and hole filling, called directly: see _surface_back
+    "formats": [
+        "info {d}/blob_truth.ply {d}/blob_truth.obj {d}/blob_truth.off {d}/blob_truth.stl {d}/ascii.stl",
+        "info {d}/ascii.ply {d}/sphere.pcd {d}/ascii.pcd {d}/compressed.pcd {d}/points.xyz {d}/points.csv --json",
+        "info {d}/strips.ply --no-spacing",
+        "reconstruct {d}/compressed.pcd -o {d}/out/compressed.ply",
+        "convert {d}/ascii.ply {d}/out/binary.ply",
+    ],
+}
+
+
+# The jobs of each process when there are two. The surface reconstruction is the longest
+# chain (31 s of compiling, one stage after the other), so the second process compiles
+# its last stages (repair, hole filling) meanwhile; kernels both need are compiled by
+# whichever gets there first and loaded by the other. CPU seconds measured on 2 vCPUs:
+# surface 25.0 (its last stages done by the other), align 6.3 after it, mesh 5.3,
+# formats 5.5; surface_back 17.2, range 8.9, plane 15.8; the inputs 5.8 before both.
+LANES: tuple[tuple[str, ...], ...] = (
+    ("surface", "align", "mesh", "formats"),
+    ("surface_back", "range", "plane"),
+)
+
+
+def _prepare(folder: Path) -> None:
+    """The small inputs every job reads: three orthographic scans of the blob and their
+    poses, its true surface, a pinhole scan of a sphere, and copies in every format."""
+    from .cli.main import main
+
+    for argv in (
+        f"synth blob -o {folder} --views 3 --resolution 64x64 --noise 0.002 --truth",
+        f"synth sphere -o {folder} --views 1 --resolution 64x48 --camera pinhole",
+        f"convert {folder}/sphere_000.ply {folder}/sphere.pcd",
+        f"convert {folder}/sphere_000.ply {folder}/ascii.pcd --ascii",
+        f"convert {folder}/blob_truth.ply {folder}/ascii.ply --ascii",
+        f"convert {folder}/blob_truth.ply {folder}/ascii.stl --ascii",
+        f"convert {folder}/blob_truth.ply {folder}/points.xyz --points-only",
+        f"convert {folder}/blob_000.ply {folder}/points_normals.ply --points-only",
+        *(f"convert {folder}/blob_truth.ply {folder}/blob_truth.{ext}" for ext in ("obj", "off", "stl")),
+    ):
+        _call(main, argv)
+    (folder / "points.csv").write_bytes((folder / "points.xyz").read_bytes().replace(b" ", b","))
+    _write_extras(folder)
+    (folder / "out").mkdir()
+
+
+def _write_extras(folder: Path) -> None:
+    """Inputs no verb writes: an LZF-compressed organized PCD, a PLY of triangle strips."""
+    import numpy as np
+
+    from .io import read, write
+
+    write(folder / "compressed.pcd", read(folder / "sphere_000.ply"), compressed=True)
+    corners = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0], [1, 1, 0]], "<f4")
+    strip = np.array([4, 0, 1, 2, 3], "<i4")
+    header = ("ply\nformat binary_little_endian 1.0\nelement vertex 4\nproperty float x\nproperty float y\n"
+              "property float z\nelement tristrips 1\nproperty list int int vertex_indices\nend_header\n")
+    (folder / "strips.ply").write_bytes(header.encode() + corners.tobytes() + strip.tobytes())
+
+
+def _surface_back(folder: str) -> None:
+    """The surface reconstruction's last stages on the blob's true surface with a hole cut
+    into it, with the argument types the reconstruction gives them (int64 faces from the
+    rings, float64 priorities); then a vertex whose kept faces fall into two fans only
+    after a first pruning pass (the repair's second pass, which real scans reach and the
+    synthetic inputs do not)."""
+    import numpy as np
+
+    from .io import read
+    from .reconstruction.holes import fill_holes
+    from .reconstruction.repair import longest_edges_squared, make_manifold
+
+    mesh = read(Path(folder) / "blob_truth.ply")
+    vertices = np.array(mesh.vertices, dtype=np.float64)  # writable, as the reconstruction's (a read-only array is another type)
+    faces = np.asarray(mesh.faces, dtype=np.int64)[np.all(mesh.faces != 0, axis=1)]  # a hole at vertex 0
+    kept, _ = make_manifold(vertices, faces, priority=-longest_edges_squared(vertices, faces))
+    fill_holes(vertices, kept, checked=True)
+    vertices = np.random.default_rng(2).normal(size=(10, 3))
+    faces = np.array([[0, 1, 2], [0, 2, 3], [0, 3, 4], [0, 5, 6], [5, 0, 8], [6, 5, 7], [5, 8, 9]])
+    make_manifold(vertices, faces)
+
+
+def _call(main, argv: str) -> None:
+    """``scanmesh VERB --quiet ARGS`` in this process, its report (``info``, ``compare``)
+    discarded; a failure is a bug of this module."""
+    verb, *rest = argv.split()
+    with contextlib.redirect_stdout(io.StringIO()), contextlib.redirect_stderr(io.StringIO()) as err:
+        status = main([verb, "--quiet", *rest])
+    if status:
+        raise RuntimeError(f"'scanmesh {argv}' exited {status}: {err.getvalue().strip()}")
+
+
+def _run_job(name: str, folder: str) -> tuple[float, float, int, str | None]:
+    """Run job ``name`` on the inputs in ``folder``: ``(seconds, CPU seconds,
+    specialisations compiled, what failed or None)``; a failed verb ends the job, not the
+    others."""
+    from .cli.main import main
+    from .compile_watch import watch
+
+    start, cpu = time.perf_counter(), time.process_time()
+    failure = None
+    with watch(announce=False) as log:
+        try:
+            for argv in JOBS[name]:
+                _call(main, argv.format(d=folder))
+            if name == "surface_back":
+                _surface_back(folder)
+        except Exception as exc:  # any failure: report it with the job's name, go on with the rest
+            failure = str(exc)
+    return time.perf_counter() - start, time.process_time() - cpu, len(log.names), failure
+
+
+def _run_lane(names: tuple[str, ...], folder: str) -> dict:
+    """Jobs ``names`` one after the other in this process: ``{name: _run_job(...)}``."""
+    return {name: _run_job(name, folder) for name in names}
+
+
+def precompile(*, workers: int | None = None, progress=None) -> dict:
+    """Compile every verb's kernels into numba's cache; ``{"seconds", "workers", "jobs":
+    {name: (seconds, CPU seconds, specialisations compiled)}, "failures": {name: message}}``.
+    ``workers`` defaults to the CPUs this process may use; more than two gain nothing
+    (:data:`LANES`). Jobs whose kernels are cached
+    already only load them; ``progress`` (a :class:`~scanmesh.progress.Progress`)
+    advances once per job."""
+    from .compile_watch import watch
+
+    workers = max(1, min(workers or len(os.sched_getaffinity(0)), len(LANES)))
+    start, cpu = time.perf_counter(), time.process_time()
+    jobs, failures = {}, {}
+    with tempfile.TemporaryDirectory(prefix="scanmesh-precompile-") as tmp:
+        folder = Path(tmp)
+        with watch(announce=False) as log:
+            _prepare(folder)
+        jobs["inputs"] = (time.perf_counter() - start, time.process_time() - cpu, len(log.names))
+        # spawn, not fork: a forked child would inherit this process's compiled state and
+        # helper threads, and compile nothing new into the cache for the others
+        with ProcessPoolExecutor(max_workers=workers, mp_context=get_context("spawn")) as pool:
+            lanes = LANES if workers > 1 else (sum(LANES, ()),)
+            for done in pool.map(_run_lane, lanes, [tmp] * len(lanes)):
+                for name, (seconds, cpu, compiled, failure) in done.items():
+                    jobs[name] = (seconds, cpu, compiled)
+                    if failure is not None:
+                        failures[name] = failure
+                if progress is not None:
+                    progress.advance(len(done))
+    return {"seconds": time.perf_counter() - start, "workers": workers, "jobs": jobs, "failures": failures}
