@@ -38,7 +38,7 @@ def _clusters(n):
 
 
 def _grid(n):
-    w = int(round(np.sqrt(n)))
+    w = round(np.sqrt(n))
     x, y = np.meshgrid(np.arange(w, dtype=np.float64), np.arange(w, dtype=np.float64))
     return np.column_stack([x.ravel(), y.ravel()])
 

@@ -199,16 +199,16 @@ def section_3d(n, repeat, rng, k=16):
     accuracy = []
     for name, pts in datasets_3d(n, rng):
         m = pts.shape[0]
-        med, out = interleaved({"knn": lambda: em._knn_edges(pts, k)}, repeat)
+        med, out = interleaved({"knn": lambda pts=pts: em._knn_edges(pts, k)}, repeat)
         edges = out["knn"]
         w = em._edge_lengths(pts, edges)
         forest = em.minimum_spanning_tree(m, edges, w)
         print(f"### 3-D: {name}, k = {k}: {edges.shape[0]:,} edges, {forest.n_components} component(s)\n")
         rows = [["k-NN graph (cKDTree query + symmetrize)", ms(med["knn"]), ""]]
         rows += mst_rows(m, edges, w, repeat)
-        cases = {"emst": lambda: em.emst(pts, k=k)}
+        cases = {"emst": lambda pts=pts: em.emst(pts, k=k)}
         if forest.n_components > 1:
-            cases["join"] = lambda: em._join_components(pts, forest.labels, forest.n_components)
+            cases["join"] = lambda pts=pts, forest=forest: em._join_components(pts, forest.labels, forest.n_components)
         med, out = interleaved(cases, repeat)
         if "join" in med:
             rows.append([f"join of the {forest.n_components} components (Boruvka rounds)", ms(med["join"]), ""])
@@ -230,8 +230,14 @@ def main(argv=None):
     ap.add_argument("--n3d", type=int, default=100_000)
     ap.add_argument("--repeat", type=int, default=5)
     args = ap.parse_args(argv)
-    cpu = next((line.split(":", 1)[1].strip() for line in Path("/proc/cpuinfo").read_text().splitlines() if line.startswith("model name")), platform.processor())
-    print(f"{date.today()}, {cpu}, {os.cpu_count()} cores, Python {platform.python_version()}, numpy {np.__version__}, scipy {scipy.__version__}, numba {numba.__version__}\n")
+    cpu = next(
+        (line.split(":", 1)[1].strip() for line in Path("/proc/cpuinfo").read_text().splitlines() if line.startswith("model name")),
+        platform.processor(),
+    )
+    print(
+        f"{date.today()}, {cpu}, {os.cpu_count()} cores, Python {platform.python_version()}, "
+        f"numpy {np.__version__}, scipy {scipy.__version__}, numba {numba.__version__}\n"
+    )
     cold, warm = first_call_times()
     table(["numba first call", "empty cache (compile)", "warm cache (load)"], [[name, ms(cold[name]), ms(warm[name])] for name in cold])
     warm_up = np.random.default_rng(1).random((60, 3))

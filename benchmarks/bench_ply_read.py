@@ -83,7 +83,7 @@ def available_peers() -> dict:
     for name, (module, reader) in PEERS.items():
         try:
             __import__(module)
-        except Exception as exc:  # a missing wheel or a missing shared library (Open3D needs libusb)
+        except Exception as exc:  # noqa: BLE001 - a missing wheel or a missing shared library (Open3D needs libusb): skip that peer
             print(f"skipping {name}: cannot import {module} ({type(exc).__name__}: {exc})")
             continue
         found[name] = reader

@@ -189,12 +189,15 @@ def main(argv=None):
         r1 = f"{a / b:.2f}x" if b else "—"
         r2 = f"{c / d:.2f}x" if d else "—"
         print(f"| {name} | {n:,} | {fmt_time(a)} | {fmt_time(b)} | {r1} | {fmt_time(c)} | {fmt_time(d)} | {r2} |")
-    print("\n| input | method | faces (vs ref) | boundary edges | non-manifold edges / vertices | Delaunay-recoverable recovered | all reference faces recovered | Hausdorff | mean to / from ref |")
+    print(
+        "\n| input | method | faces (vs ref) | boundary edges | non-manifold edges / vertices "
+        "| Delaunay-recoverable recovered | all reference faces recovered | Hausdorff | mean to / from ref |"
+    )
     print("|---|---|---|---|---|---|---|---|---|")
     for name, method, q in quality:
         rec, rec_all = ("—" if x is None else f"{100 * x:.2f}%" for x in (q["recovered"], q["recovered_all"]))
-        print(f"| {name} | {method} | {q['faces']:,} ({100 * q['faces_vs_ref']:+.2f}%) | {q['boundary']} | {q['nm_edges']} / {q['nm_vertices']} | {rec} | {rec_all} | "
-              f"{q['hausdorff']:.3f}% | {q['mean_to']:.5f}% / {q['mean_from']:.5f}% |")
+        print(f"| {name} | {method} | {q['faces']:,} ({100 * q['faces_vs_ref']:+.2f}%) | {q['boundary']} | {q['nm_edges']} / {q['nm_vertices']} | "
+              f"{rec} | {rec_all} | {q['hausdorff']:.3f}% | {q['mean_to']:.5f}% / {q['mean_from']:.5f}% |")
     cold, warm = first_call_seconds(_FIRST_CALL, runs=3)
     print(f"\nnumba: first call (5k-point sphere) with an empty cache (compile) {cold:.1f} s; fresh process, warm cache {warm:.2f} s")
     return 0

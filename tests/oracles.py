@@ -112,7 +112,7 @@ def check_delaunay(tri, points: np.ndarray, *, exact: bool | None = None) -> Non
     m = len(T)
     assert T.shape == (m, 3) and N.shape == (m, 3)
     assert dup.shape == (len(pts),)
-    assert (T >= 0).all() and (T < len(pts)).all()
+    assert (T >= 0).all() and (len(pts) > T).all()
 
     # duplicates: representative is a unique point with identical coordinates
     assert (pts[dup] == pts).all()
@@ -134,7 +134,7 @@ def check_delaunay(tri, points: np.ndarray, *, exact: bool | None = None) -> Non
     twin = np.where(key[order[pos]] == rev, order[pos], -1)
     # the neighbour opposite vertex j lies across directed edge 3t + (j + 1) % 3
     across = twin.reshape(m, 3)[:, [1, 2, 0]]
-    assert (N == np.where(across >= 0, across // 3, -1)).all(), "neighbors do not match the shared edges"
+    assert (np.where(across >= 0, across // 3, -1) == N).all(), "neighbors do not match the shared edges"
 
     # boundary loop: directed edges with no twin, followed head to tail, CCW with interior on the left
     lone = np.flatnonzero(twin < 0)

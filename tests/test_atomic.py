@@ -21,27 +21,24 @@ def test_success_replaces_file(tmp_path):
 def test_failure_keeps_old_file_and_leaves_no_temp(tmp_path):
     target = tmp_path / "out.bin"
     target.write_bytes(b"old")
-    with pytest.raises(RuntimeError):
-        with atomic_output(target) as fh:
-            fh.write(b"partial")
-            raise RuntimeError("disk full")
+    with pytest.raises(RuntimeError), atomic_output(target) as fh:
+        fh.write(b"partial")
+        raise RuntimeError("disk full")
     assert target.read_bytes() == b"old"
     assert os.listdir(tmp_path) == ["out.bin"]
 
 
 def test_interrupt_leaves_nothing(tmp_path):
     target = tmp_path / "out.bin"
-    with pytest.raises(KeyboardInterrupt):
-        with atomic_output(target) as fh:
-            fh.write(b"partial")
-            raise KeyboardInterrupt
+    with pytest.raises(KeyboardInterrupt), atomic_output(target) as fh:
+        fh.write(b"partial")
+        raise KeyboardInterrupt
     assert os.listdir(tmp_path) == []
 
 
 def test_missing_folder_is_a_clear_error(tmp_path):
-    with pytest.raises(ScanmeshError, match="output folder does not exist"):
-        with atomic_output(tmp_path / "nope" / "out.bin"):
-            pass
+    with pytest.raises(ScanmeshError, match="output folder does not exist"), atomic_output(tmp_path / "nope" / "out.bin"):
+        pass
 
 
 def test_write_failure_in_a_writer_leaves_no_file(tmp_path, monkeypatch):

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 
@@ -93,7 +95,7 @@ def test_points_on_a_line_give_an_error_not_an_empty_mesh(tmp_path, capsys):
 def test_a_scan_missing_from_the_conf_is_named(blob_scans, tmp_path, capsys):
     folder, files = blob_scans
     other = tmp_path / "other.ply"
-    other.write_bytes(open(files[0], "rb").read())
+    other.write_bytes(Path(files[0]).read_bytes())
     assert cli.main(["reconstruct", files[1], str(other), "--conf", str(folder / "blob.conf"), "-o", str(tmp_path / "x.ply")]) == 1
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "other.ply: no pose in the conf" in err[0]

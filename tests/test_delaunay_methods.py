@@ -117,4 +117,4 @@ def test_make_delaunay_flips_a_fan():
     flips = make_delaunay(pts, T, N, len(T))
     assert flips > 0
     assert triangle_set(T) == triangle_set(Delaunay(pts).simplices)
-    assert (N == neighbors_of(T, 40)).all()
+    assert (neighbors_of(T, 40) == N).all()

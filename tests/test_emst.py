@@ -23,14 +23,12 @@ from hypothesis import strategies as st
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
 from scipy.sparse.csgraph import minimum_spanning_tree as scipy_mst
-from scipy.spatial import Delaunay, distance
-from scipy.spatial import QhullError
+from scipy.spatial import Delaunay, QhullError, distance
 
 import scanmesh
 import scanmesh.spanning_tree as emst_mod
-from scanmesh.spanning_tree import emst, local_spacing, minimum_spanning_tree, mst_adjacency
 from scanmesh.errors import DegenerateInputError, InvalidDataError
-
+from scanmesh.spanning_tree import emst, local_spacing, minimum_spanning_tree, mst_adjacency
 
 
 def _engine_available() -> bool:
@@ -410,7 +408,10 @@ def test_bunny_vertices_knn_tree_is_close_to_exact(shared_data):
     assert 1.0 - 1e-12 <= ratio < 1.001, ratio
 
 
-@pytest.mark.skipif(not HAVE_ENGINE, reason="scanmesh.delaunay2d is not importable yet (or SCANMESH_TEST_SCIPY_DELAUNAY is set): the 2-D tests ran on scipy's Delaunay edges")
+@pytest.mark.skipif(
+    not HAVE_ENGINE,
+    reason="scanmesh.delaunay2d is not importable yet (or SCANMESH_TEST_SCIPY_DELAUNAY is set): the 2-D tests ran on scipy's Delaunay edges",
+)
 def test_project_delaunay_engine_is_used():
     pts = np.random.default_rng(12).random((5000, 2))
     edges = emst_mod._delaunay_edges(pts)

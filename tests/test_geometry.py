@@ -98,6 +98,7 @@ def test_grid_triangles_are_ccw_in_column_row_plane_and_cover_each_edge_once():
 def test_top_level_names_resolve_to_functions_and_classes():
     import scanmesh
 
+    assert scanmesh.__all__ == sorted(scanmesh._EXPORTS)  # the literal list names every export
     for name in scanmesh.__all__:
         value = getattr(scanmesh, name)
         assert value is not None
@@ -109,6 +110,6 @@ def test_top_level_names_resolve_to_functions_and_classes():
 def test_reconstruct_stays_a_function_after_its_package_is_imported():
     # regression: a subpackage named like the function replaced scanmesh.reconstruct on import
     import scanmesh
-    import scanmesh.reconstruction.merge  # noqa: F401
+    import scanmesh.reconstruction.merge
 
     assert callable(scanmesh.reconstruct) and scanmesh.reconstruct.__module__ == "scanmesh.reconstruction"

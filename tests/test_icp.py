@@ -87,7 +87,9 @@ def test_kabsch_matches_horn_oracle(seed, m, noise, scale):
     Q = apply_transform(P, truth) + noise * scale * rng.normal(size=(m, 3))
     T = kabsch(P, Q)
     assert rotation_angle_deg(T[:3, :3] @ horn_oracle(P, Q)[:3, :3].T) < 1e-6
-    cost = lambda X: np.sum((apply_transform(P, X) - Q) ** 2)
+    def cost(X):
+        return np.sum((apply_transform(P, X) - Q) ** 2)
+
     horn_cost = cost(horn_oracle(P, Q))
     ulp = 1e-14 * np.abs(P).max()  # float64 rounding of coordinates this large
     rounding = 4 * m * ulp * (np.sqrt(horn_cost / m) + ulp)
@@ -358,7 +360,7 @@ def test_plane_system_matches_its_definition(seed, m, scale):
     (H, g, c, L), (Hp, gp), radius = _plane_system(p, q, n)
     (H0, g0, c0, L0), (Hp0, gp0), radius0 = _plane_system_oracle(p, q, n)
     np.testing.assert_allclose(c, c0, rtol=1e-12, atol=1e-12 * scale)
-    assert L == pytest.approx(L0, rel=1e-12) and radius == pytest.approx(radius0, rel=1e-12)
+    assert pytest.approx(L0, rel=1e-12) == L and radius == pytest.approx(radius0, rel=1e-12)
     for a, b in ((H, H0), (g, g0), (Hp, Hp0), (gp, gp0)):
         np.testing.assert_allclose(a, b, rtol=1e-9, atol=1e-9 * np.abs(b).max())
     np.testing.assert_array_equal(H, H.T)

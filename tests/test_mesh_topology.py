@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from collections import Counter, defaultdict
+from itertools import pairwise
 
 import numpy as np
 import pytest
@@ -22,7 +23,7 @@ OCTAHEDRON = np.array([[0, 2, 4], [2, 1, 4], [1, 3, 4], [3, 0, 4], [2, 0, 5], [1
 
 
 def _good(face) -> bool:
-    return len(set(int(v) for v in face)) == 3
+    return len({int(v) for v in face}) == 3
 
 
 def _half_edges(faces):
@@ -52,7 +53,7 @@ def _oracle_nonmanifold_vertices(faces, n) -> list[int]:
     """Vertices whose link (the opposite edges of their faces) is not one path or cycle."""
     bad = []
     for v in range(n):
-        link = [tuple(int(x) for x in face if x != v) for face in faces if _good(face) and v in set(int(x) for x in face)]
+        link = [tuple(int(x) for x in face if x != v) for face in faces if _good(face) and v in {int(x) for x in face}]
         if not link:
             continue
         degree = Counter(x for edge in link for x in edge)
@@ -213,7 +214,7 @@ def test_boundary_loops_partition_the_boundary(case):
     walked = Counter()
     for loop in mt.boundary_loops(faces):
         assert len(set(loop.tolist())) == len(loop)  # simple
-        walked.update(frozenset((int(a), int(b))) for a, b in zip(loop[:-1], loop[1:]))
+        walked.update(frozenset((int(a), int(b))) for a, b in pairwise(loop))
         if closed:
             walked[frozenset((int(loop[-1]), int(loop[0])))] += 1
     assert all(walked[e] <= boundary[e] for e in walked)

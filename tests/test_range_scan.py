@@ -169,7 +169,9 @@ def test_view_plane_duplicates_use_the_point_nearest_the_scanner():
 
 
 def test_grid_connectivity_matches_delaunay_on_a_clean_grid():
-    z = lambda c, r: 0.3 * np.sin(c / 3.0) + 0.2 * r
+    def z(c, r):
+        return 0.3 * np.sin(c / 3.0) + 0.2 * r
+
     cloud = _grid_cloud(12, 9, z, holes=[(4, 5), (4, 6), (5, 5)])
     d = [0.0, 0.0, -1.0]
     # below 2, so that edges over one missing cell (length 2) are bridges too

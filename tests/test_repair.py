@@ -33,7 +33,11 @@ def _reference_repair(verts, faces, priority=None):
     if not faces:
         return [], [], [], 0, 0, 0
     m, pts = len(faces), [tuple(float(c) for c in p) for p in np.asarray(verts, np.float64)]
-    key = repair.longest_edges_squared(np.asarray(verts, np.float64), np.array(faces, np.int64).reshape(-1, 3)) if priority is None else -np.asarray(priority, np.float64)
+    key = (
+        repair.longest_edges_squared(np.asarray(verts, np.float64), np.array(faces, np.int64).reshape(-1, 3))
+        if priority is None
+        else -np.asarray(priority, np.float64)
+    )
     order = np.argsort(key, kind="stable").tolist()
     rank = {f: i for i, f in enumerate(order)}
     edges = [[frozenset((f[k], f[(k + 1) % 3])) for k in range(3)] for f in faces]

@@ -18,9 +18,9 @@ from hypothesis import strategies as st
 import scanmesh
 from scanmesh.errors import ScanmeshError
 from scanmesh.geometry import Mesh, PointCloud
+from scanmesh.projection import plane_coordinates
 from scanmesh.report import Settings, build_report, select
 from scanmesh.report.charts import Series, bar_chart
-from scanmesh.projection import plane_coordinates
 from scanmesh.report.datasets import Dataset, Loaded, file_dataset, subsample
 from scanmesh.report.meshdata import cluster_decimate, write_mesh_script
 from scanmesh.report.runner import generic_delaunay, median_times, one_line
@@ -203,7 +203,7 @@ def test_cluster_decimation_meets_the_budget_with_valid_faces(n, budget):
     if len(mesh.faces) <= budget:
         assert len(F) == len(mesh.faces)
     lo, hi = mesh.vertices.min(0) - 1e-12, mesh.vertices.max(0) + 1e-12
-    assert ((V >= lo) & (V <= hi)).all()  # cluster means stay inside the bounding box
+    assert ((lo <= V) & (hi >= V)).all()  # cluster means stay inside the bounding box
 
 
 def test_subsample_keeps_an_organized_grid_consistent():

@@ -142,7 +142,7 @@ def test_accepted_faces_use_each_directed_edge_once():
     used, want = set(), []
     cand = np.flatnonzero(all_votes == 2)
     longest = np.max([np.sum((pts[all_faces[cand, a]] - pts[all_faces[cand, b]]) ** 2, axis=1) for a, b in ((0, 1), (1, 2), (2, 0))], axis=0)
-    for j, f in enumerate(np.r_[np.flatnonzero(all_votes == 3), cand[np.argsort(longest, kind="stable")]]):
+    for f in np.r_[np.flatnonzero(all_votes == 3), cand[np.argsort(longest, kind="stable")]]:
         directed = {(all_faces[f, e], all_faces[f, (e + 1) % 3]) for e in range(3)}
         if all_votes[f] == 3 or not directed & used:
             used |= directed

@@ -8,6 +8,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from scanmesh.delaunay2d import delaunay, voronoi
+from scanmesh.errors import DegenerateInputError
 from tests.test_delaunay import HARD
 
 
@@ -95,7 +96,7 @@ def test_hypothesis_cells_tile_the_box(seed, n, grid):
     pts = rng.integers(0, 8, (n, 2)).astype(np.float64) if grid else rng.random((n, 2))
     try:
         delaunay(pts)
-    except Exception:
+    except DegenerateInputError:  # collinear or fewer than 3 distinct points: no cells to check
         return
     _check(pts, probes=100, seed=seed)
 

@@ -55,7 +55,44 @@ _EXPORTS = {
     "align_scans": "scanmesh.alignment:align_scans",
 }
 
-__all__ = sorted(_EXPORTS)
+__all__ = [
+    "Alignment",
+    "DegenerateInputError",
+    "FormatError",
+    "InvalidDataError",
+    "Mesh",
+    "PointCloud",
+    "ScanmeshError",
+    "Triangulation",
+    "UnsupportedFormatError",
+    "align",
+    "align_scans",
+    "compare",
+    "convex_hull",
+    "convex_hull_3d",
+    "convex_layers",
+    "delaunay",
+    "emst",
+    "estimate_normals",
+    "fill_holes",
+    "incircle",
+    "make_manifold",
+    "merge_scans",
+    "orient2d",
+    "orient3d",
+    "orient_normals",
+    "quality",
+    "read",
+    "read_conf",
+    "reconstruct",
+    "register_global",
+    "render",
+    "smooth",
+    "synthetic",
+    "voronoi",
+    "write",
+    "write_conf",
+]
 
 
 def __getattr__(name: str):

@@ -25,19 +25,19 @@ from .graph_kernels import csr_from_edges, root_labels, uf_find
 __all__ = [
     "EdgeFaces",
     "as_faces",
-    "edge_faces",
-    "degenerate_faces",
     "boundary_edges",
     "boundary_loops",
+    "components",
+    "degenerate_faces",
+    "edge_faces",
+    "euler_characteristic",
+    "face_components",
+    "fan_roots",
+    "is_consistently_oriented",
     "nonmanifold_edges",
     "nonmanifold_vertices",
-    "vertex_fans",
-    "fan_roots",
     "uf_union",
-    "face_components",
-    "components",
-    "is_consistently_oriented",
-    "euler_characteristic",
+    "vertex_fans",
 ]
 
 

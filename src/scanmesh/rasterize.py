@@ -36,10 +36,10 @@ def draw_triangles(x, y, depth, faces, corner_colors, zbuf, image, edge_width, e
         area = (x1 - x0) * (y2 - y0) - (y1 - y0) * (x2 - x0)
         if area == 0.0:
             continue
-        c0 = max(int(math.floor(min(x0, x1, x2))), 0)
-        c1 = min(int(math.ceil(max(x0, x1, x2))), width - 1)
-        r0 = max(int(math.floor(min(y0, y1, y2))), 0)
-        r1 = min(int(math.ceil(max(y0, y1, y2))), height - 1)
+        c0 = max(math.floor(min(x0, x1, x2)), 0)
+        c1 = min(math.ceil(max(x0, x1, x2)), width - 1)
+        r0 = max(math.floor(min(y0, y1, y2)), 0)
+        r1 = min(math.ceil(max(y0, y1, y2)), height - 1)
         if c0 > c1 or r0 > r1:
             continue
         inv = 1.0 / area
@@ -85,10 +85,10 @@ def draw_points(x, y, depth, radius, colors, zbuf, image):
         if not math.isfinite(cx + cy + d + r):
             continue
         r2 = r * r
-        c0 = max(int(math.floor(cx - r)), 0)
-        c1 = min(int(math.ceil(cx + r)), width - 1)
-        r0 = max(int(math.floor(cy - r)), 0)
-        r1 = min(int(math.ceil(cy + r)), height - 1)
+        c0 = max(math.floor(cx - r), 0)
+        c1 = min(math.ceil(cx + r), width - 1)
+        r0 = max(math.floor(cy - r), 0)
+        r1 = min(math.ceil(cy + r), height - 1)
         for row in range(r0, r1 + 1):
             dy = row + 0.5 - cy
             for col in range(c0, c1 + 1):

@@ -421,7 +421,8 @@ def _icp_level(level: _Level, T, method, max_iterations, trim, tolerance, point_
     converged = False
     stats = (0.0, 0.0, None)
     iters = 0
-    for iters in range(1, max_iterations + 1):
+    for iteration in range(1, max_iterations + 1):
+        iters = iteration
         p, j, fitness, rmse = _matches(level, T, trim)
         system = None
         if len(p) < 6:

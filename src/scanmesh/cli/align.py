@@ -90,7 +90,10 @@ def run(args) -> int:
         summary(args, text)
     if args.verbose:
         for p in result.pairs:
-            summary(args, f"pair {names[p.source]} -> {names[p.target]}: overlap {p.fitness:.2f}, rmse {scale * p.inlier_rmse:.4g} {unit}, weight {p.weight:.2f}")
+            summary(
+                args,
+                f"pair {names[p.source]} -> {names[p.target]}: overlap {p.fitness:.2f}, rmse {scale * p.inlier_rmse:.4g} {unit}, weight {p.weight:.2f}",
+            )
         for r in result.rejected:
             summary(args, f"rejected {names[r.source]} -> {names[r.target]}: {r.reason}")
     how = "from initial poses" if init is not None else "from no initial poses"

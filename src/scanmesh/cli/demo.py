@@ -106,11 +106,18 @@ def run(args) -> int:
                 f"  scans      {names[0]} .. {names[-1]}: {sum(len(c.points) for c in clouds):,} points, true poses {shape.name}.conf",
                 f"  alignment  from no poses: worst pose error {worst_angle:.3f} deg, {worst_shift:.5f} (blob radius ~1) -> {shape.name}_aligned.conf",
                 f"  merged     {len(merged.points):,} points after thinning the overlaps",
-                f"  surface    reconstruction.ply: {len(mesh.vertices):,} vertices, {len(mesh.faces):,} faces, {opened}, "
-                f"{q.nonmanifold_edges} non-manifold edges, Euler {q.euler_characteristic}, min angle {q.min_angle:.1f} deg",
-                f"  vs truth   Chamfer {raw.chamfer:.5f}, Hausdorff {raw.hausdorff:.5f} ({100 * raw.hausdorff / raw.diagonal:.2f}% of the diagonal), F-score@1% {raw.fscore:.3f}",
-                f"  smoothed   taubin x10 -> smoothed.ply: Chamfer {soft.chamfer:.5f}, Hausdorff {soft.hausdorff:.5f}, "
-                f"volume {volume_change}",
+                (
+                    f"  surface    reconstruction.ply: {len(mesh.vertices):,} vertices, {len(mesh.faces):,} faces, {opened}, "
+                    f"{q.nonmanifold_edges} non-manifold edges, Euler {q.euler_characteristic}, min angle {q.min_angle:.1f} deg"
+                ),
+                (
+                    f"  vs truth   Chamfer {raw.chamfer:.5f}, Hausdorff {raw.hausdorff:.5f} "
+                    f"({100 * raw.hausdorff / raw.diagonal:.2f}% of the diagonal), F-score@1% {raw.fscore:.3f}"
+                ),
+                (
+                    f"  smoothed   taubin x10 -> smoothed.ply: Chamfer {soft.chamfer:.5f}, Hausdorff {soft.hausdorff:.5f}, "
+                    f"volume {volume_change}"
+                ),
                 f"  range scan {names[0]} alone: {len(single.faces):,} faces on {len(single.vertices):,} points",
                 f"  images     {', '.join(pictures)}",
                 "  time       " + ", ".join(f"{k} {v:.2f} s" for k, v in times.items()) + f"; total {total:.2f} s",

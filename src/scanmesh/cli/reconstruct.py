@@ -96,9 +96,11 @@ def run(args) -> int:
     q = quality(mesh)
     opened = "closed" if q.closed else f"{q.boundary_loops} open boundary loops ({q.boundary_edges:,} edges)"
     lines = [
-        f"{', '.join(args.inputs) if len(args.inputs) <= 3 else f'{len(args.inputs)} inputs'} -> {args.output}: "
-        f"{len(mesh.vertices):,} vertices, {len(mesh.faces):,} faces ({mesh.metadata.get('method', method)}), "
-        f"{opened}, {q.nonmanifold_edges} non-manifold edges, {seconds:.2f} s"
+        (
+            f"{', '.join(args.inputs) if len(args.inputs) <= 3 else f'{len(args.inputs)} inputs'} -> {args.output}: "
+            f"{len(mesh.vertices):,} vertices, {len(mesh.faces):,} faces ({mesh.metadata.get('method', method)}), "
+            f"{opened}, {q.nonmanifold_edges} non-manifold edges, {seconds:.2f} s"
+        )
     ]
     lines += [f"  {note}" for note in notes]
     summary(args, "\n".join(lines))

@@ -14,7 +14,9 @@ def add_arguments(parser) -> None:
     parser.add_argument("--noise", type=float, default=0.0, metavar="S", help="standard deviation of the range noise, in shape units (default 0)")
     parser.add_argument("--outliers", type=float, default=0.0, metavar="F", help="fraction of returns replaced by random points along their rays (default 0)")
     parser.add_argument("--seed", type=int, default=0, metavar="K", help="random seed for noise and outliers (default 0)")
-    parser.add_argument("--camera", choices=("ortho", "pinhole"), default="ortho", help="parallel rays (Cyberware-like) or a pinhole camera (Kinect-like); default ortho")
+    parser.add_argument(
+        "--camera", choices=("ortho", "pinhole"), default="ortho", help="parallel rays (Cyberware-like) or a pinhole camera (Kinect-like); default ortho"
+    )
     parser.add_argument("--resolution", default="200x200", metavar="WxH", help="pixels per scan (default 200x200)")
     parser.add_argument("--truth", action="store_true", help="also write the true surface as SHAPE_truth.ply")
 

@@ -18,7 +18,10 @@ def add_arguments(parser) -> None:
         "--plane",
         choices=["xy", "pca", "pinhole"],
         default="xy",
-        help="project on the xy plane (default), the best-fit plane of the points (PCA), or through a depth camera at the origin looking along +z (pinhole: x/z, y/z)",
+        help=(
+            "project on the xy plane (default), the best-fit plane of the points (PCA), "
+            "or through a depth camera at the origin looking along +z (pinhole: x/z, y/z)"
+        ),
     )
     add_read_options(parser)
 

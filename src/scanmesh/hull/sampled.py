@@ -106,8 +106,8 @@ def _sample_box(P, stride):
 def _slab(v, v0, scale, last):
     """The slab of coordinate ``v`` in [0, last]; NaN goes to 0. Unsigned: numba indexes with it without wraparound."""
     t = (v - v0) * scale
-    t = t if t > 0.0 else 0.0  # noqa: FURB136 - a comparison sends NaN to 0; min/max need not
-    return np.uint64(t if t < last else last)  # noqa: FURB136
+    t = t if t > 0.0 else 0.0  # a comparison sends NaN to 0; min/max need not
+    return np.uint64(t if t < last else last)
 
 
 @njit(cache=True)
@@ -278,9 +278,9 @@ def chords(hx, hy, m, k, x0, w, T):
     for b in range(1, T - 1):
         XL = x0 + (b - 0.125) * w
         XR = x0 + (b + 1.125) * w
-        left = XL <= xmin
-        right = XR >= xmax
-        if XR <= xmin or XL >= xmax or (left and right):
+        left = xmin >= XL
+        right = xmax <= XR
+        if xmin >= XR or xmax <= XL or (left and right):
             continue
         if left:
             a1, au1, al1 = xmin, hy[0], hy[0]

@@ -137,7 +137,7 @@ def compare(mesh: Mesh, reference: Mesh, *, samples: int = 200_000, seed: int = 
             raise InvalidDataError(f"compare: the {name} has no faces", hint="compare meshes, not point clouds")
     if isinstance(samples, bool) or not isinstance(samples, (int, np.integer)) or samples < 0:
         raise ValueError(f"samples must be a non-negative integer, got {samples!r}")
-    if not 0.0 < fscore_fraction:
+    if not fscore_fraction > 0.0:
         raise ValueError(f"fscore_fraction must be positive, got {fscore_fraction!r}")
 
     from ..geometry import check_finite

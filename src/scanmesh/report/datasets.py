@@ -22,7 +22,6 @@ from ..errors import ScanmeshError
 from ..geometry import Mesh, PointCloud
 
 
-
 @dataclass(frozen=True, eq=False)
 class Loaded:
     """A dataset read into memory.

@@ -371,7 +371,11 @@ def measure(dataset: Dataset, out_dir: Path, settings: Settings, warm: WarmUp, *
     try:
         result.input_image = f"img/{dataset.name}-{what}.png"
         with _step(result, settings, tag, "rendering"):
-            render(_display(loaded.reference if loaded.reference is not None else loaded.cloud.points, loaded.display), out_dir / result.input_image, view=camera)
+            render(
+                _display(loaded.reference if loaded.reference is not None else loaded.cloud.points, loaded.display),
+                out_dir / result.input_image,
+                view=camera,
+            )
     except Exception as exc:  # noqa: BLE001
         result.input_image = None
         result.notes += (f"render of the {what} failed: {one_line(exc)}",)
