@@ -24,7 +24,7 @@ def _fresh_kernels():
 
 
 def test_notice_once_and_every_specialisation_counted(monkeypatch):
-    double, total = _fresh_kernels()
+    _, total = _fresh_kernels()
     err = io.StringIO()
     monkeypatch.setattr(sys, "stderr", err)
     with watch(announce=True) as log:
@@ -37,7 +37,7 @@ def test_notice_once_and_every_specialisation_counted(monkeypatch):
 
 
 def test_warm_calls_compile_nothing_and_say_nothing(monkeypatch):
-    double, total = _fresh_kernels()
+    _, total = _fresh_kernels()
     total(np.ones(3))
     err = io.StringIO()
     monkeypatch.setattr(sys, "stderr", err)

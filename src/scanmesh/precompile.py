@@ -3,9 +3,9 @@
 Each kernel compiles on its first call in a process whose cache lacks it; measured on
 2 vCPUs, that is 31 s of a horse reconstruction's 32 s and 45 s of the demo's 48 s.
 :func:`precompile` pays it once, after an install (``./dev`` runs it; ``scanmesh
-precompile`` after a pip install): it writes a few small synthetic scans, then runs every
-CLI verb on them in ``workers`` processes, each compiling its share into the cache the
-later runs load. The inputs take the same paths as real files (read from disk, through
+precompile`` after a pip install): one process writes a few small synthetic scans and
+both then run every CLI verb on them, each compiling its share into the cache the later
+runs load. The inputs take the same paths as real files (read from disk, through
 the CLI), so the kernels compile for the argument types real runs give them; the
 benchmark ``bench_first_call`` checks that runs on the shared data then compile nothing.
 """
@@ -21,8 +21,13 @@ from concurrent.futures import ProcessPoolExecutor
 from multiprocessing import get_context
 from pathlib import Path
 
-# Each job: the verbs it runs, in order ({d} is the folder of the inputs).
+READY = "ready"  # written into the inputs' folder once they are all there
+
+# Each job: the verbs it runs, in order ({d} is the folder of the inputs), or a function
+# of that folder (below, by name).
 JOBS: dict[str, list[str]] = {
+    "inputs": [],  # _prepare
+    "surface_back": [],  # _surface_back: the repair and hole filling, called directly
     "surface": [
         "reconstruct {d}/blob_000.ply {d}/blob_001.ply {d}/blob_002.ply --conf {d}/blob.conf -o {d}/out/merged.ply",
         "reconstruct {d}/points.xyz -o {d}/out/points.ply --smooth taubin:2",
@@ -59,7 +64,6 @@ JOBS: dict[str, list[str]] = {
         "compare {d}/out/taubin.ply {d}/blob_truth.ply --samples 2000",
         "compare {d}/blob_truth.ply {d}/blob_truth.stl --samples 2000 --json",
     ],
-    "surface_back": [],  # the repair and hole filling, called directly: see _surface_back
     "formats": [
         "info {d}/blob_truth.ply {d}/blob_truth.obj {d}/blob_truth.off {d}/blob_truth.stl {d}/ascii.stl",
         "info {d}/ascii.ply {d}/sphere.pcd {d}/ascii.pcd {d}/compressed.pcd {d}/points.xyz {d}/points.csv --json",
@@ -72,12 +76,13 @@ JOBS: dict[str, list[str]] = {
 
 # The jobs of each process when there are two. The surface reconstruction is the longest
 # chain (31 s of compiling, one stage after the other), so the second process compiles
-# its last stages (repair, hole filling) meanwhile; kernels both need are compiled by
-# whichever gets there first and loaded by the other. CPU seconds measured on 2 vCPUs:
-# surface 25.0 (its last stages done by the other), align 6.3 after it, mesh 5.3,
-# formats 5.5; surface_back 17.2, range 8.9, plane 15.8; the inputs 5.8 before both.
+# its last stages (repair, hole filling, on a mesh of its own) while the first writes the
+# inputs and starts it; kernels both need are compiled by whichever gets there first and
+# loaded by the other. CPU seconds measured on 2 vCPUs: inputs 5.4, surface 23.5 (its
+# last stages done by the other), align 4.9, mesh 2.7, formats 5.8; surface_back 16.7,
+# range 10.7, plane 16.8.
 LANES: tuple[tuple[str, ...], ...] = (
-    ("surface", "align", "mesh", "formats"),
+    ("inputs", "surface", "align", "mesh", "formats"),
     ("surface_back", "range", "plane"),
 )
 
@@ -118,20 +123,20 @@ def _write_extras(folder: Path) -> None:
     (folder / "strips.ply").write_bytes(header.encode() + corners.tobytes() + strip.tobytes())
 
 
-def _surface_back(folder: str) -> None:
+def _surface_back(folder: Path) -> None:
     """The surface reconstruction's last stages on the blob's true surface with a hole cut
-    into it, with the argument types the reconstruction gives them (int64 faces from the
-    rings, float64 priorities); then a vertex whose kept faces fall into two fans only
-    after a first pruning pass (the repair's second pass, which real scans reach and the
-    synthetic inputs do not)."""
+    into it, with the argument types the reconstruction gives them (writable float64
+    points, int64 faces from the rings, float64 priorities); then a vertex whose kept
+    faces fall into two fans only after a first pruning pass (the repair's second pass,
+    which real scans reach and the synthetic inputs do not). Needs no inputs."""
     import numpy as np
 
-    from .io import read
     from .reconstruction.holes import fill_holes
     from .reconstruction.repair import longest_edges_squared, make_manifold
+    from .synthetic import Blob
 
-    mesh = read(Path(folder) / "blob_truth.ply")
-    vertices = np.array(mesh.vertices, dtype=np.float64)  # writable, as the reconstruction's (a read-only array is another type)
+    mesh = Blob().truth_mesh(16)
+    vertices = np.array(mesh.vertices, dtype=np.float64)
     faces = np.asarray(mesh.faces, dtype=np.int64)[np.all(mesh.faces != 0, axis=1)]  # a hole at vertex 0
     kept, _ = make_manifold(vertices, faces, priority=-longest_edges_squared(vertices, faces))
     fill_holes(vertices, kept, checked=True)
@@ -150,6 +155,18 @@ def _call(main, argv: str) -> None:
         raise RuntimeError(f"'scanmesh {argv}' exited {status}: {err.getvalue().strip()}")
 
 
+_FUNCTIONS = {"inputs": _prepare, "surface_back": _surface_back}
+
+
+def _wait_for_inputs(folder: Path, timeout: float = 600.0) -> None:
+    """Until the other process has written the inputs (:data:`READY`)."""
+    deadline = time.monotonic() + timeout
+    while not (folder / READY).exists():
+        if time.monotonic() > deadline:
+            raise RuntimeError(f"the inputs were not written within {timeout:.0f} s")
+        time.sleep(0.05)
+
+
 def _run_job(name: str, folder: str) -> tuple[float, float, int, str | None]:
     """Run job ``name`` on the inputs in ``folder``: ``(seconds, CPU seconds,
     specialisations compiled, what failed or None)``; a failed verb ends the job, not the
@@ -161,12 +178,17 @@ def _run_job(name: str, folder: str) -> tuple[float, float, int, str | None]:
     failure = None
     with watch(announce=False) as log:
         try:
-            for argv in JOBS[name]:
-                _call(main, argv.format(d=folder))
-            if name == "surface_back":
-                _surface_back(folder)
-        except Exception as exc:  # any failure: report it with the job's name, go on with the rest
+            if name in _FUNCTIONS:
+                _FUNCTIONS[name](Path(folder))
+            else:
+                _wait_for_inputs(Path(folder))
+                for argv in JOBS[name]:
+                    _call(main, argv.format(d=folder))
+        except Exception as exc:  # noqa: BLE001 -- any failure: reported with the job's name; the other jobs go on
             failure = str(exc)
+        finally:
+            if name == "inputs":  # failed or not: the others stop waiting (and fail on what is missing)
+                (Path(folder) / READY).touch()
     return time.perf_counter() - start, time.process_time() - cpu, len(log.names), failure
 
 
@@ -182,25 +204,19 @@ def precompile(*, workers: int | None = None, progress=None) -> dict:
     (:data:`LANES`). Jobs whose kernels are cached
     already only load them; ``progress`` (a :class:`~scanmesh.progress.Progress`)
     advances once per job."""
-    from .compile_watch import watch
-
     workers = max(1, min(workers or len(os.sched_getaffinity(0)), len(LANES)))
-    start, cpu = time.perf_counter(), time.process_time()
+    start = time.perf_counter()
     jobs, failures = {}, {}
-    with tempfile.TemporaryDirectory(prefix="scanmesh-precompile-") as tmp:
-        folder = Path(tmp)
-        with watch(announce=False) as log:
-            _prepare(folder)
-        jobs["inputs"] = (time.perf_counter() - start, time.process_time() - cpu, len(log.names))
-        # spawn, not fork: a forked child would inherit this process's compiled state and
-        # helper threads, and compile nothing new into the cache for the others
-        with ProcessPoolExecutor(max_workers=workers, mp_context=get_context("spawn")) as pool:
-            lanes = LANES if workers > 1 else (sum(LANES, ()),)
-            for done in pool.map(_run_lane, lanes, [tmp] * len(lanes)):
-                for name, (seconds, cpu, compiled, failure) in done.items():
-                    jobs[name] = (seconds, cpu, compiled)
-                    if failure is not None:
-                        failures[name] = failure
-                if progress is not None:
-                    progress.advance(len(done))
+    # spawn, not fork: a forked child would inherit this process's compiled state and
+    # helper threads, and compile nothing new into the cache for the others
+    with tempfile.TemporaryDirectory(prefix="scanmesh-precompile-") as tmp, \
+            ProcessPoolExecutor(max_workers=workers, mp_context=get_context("spawn")) as pool:
+        lanes = LANES if workers > 1 else (sum(LANES, ()),)
+        for done in pool.map(_run_lane, lanes, [tmp] * len(lanes)):
+            for name, (seconds, cpu, compiled, failure) in done.items():
+                jobs[name] = (seconds, cpu, compiled)
+                if failure is not None:
+                    failures[name] = failure
+            if progress is not None:
+                progress.advance(len(done))
     return {"seconds": time.perf_counter() - start, "workers": workers, "jobs": jobs, "failures": failures}
