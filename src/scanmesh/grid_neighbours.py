@@ -172,7 +172,7 @@ def _shells(xs, order, start, dims, h, qx, qy, qz, ux, uy, uz, cx, cy, cz, slack
     """Fill the buffer with the ``k`` nearest by Chebyshev shells r = 0, 1, ... of cells around
     ``(cx, cy, cz)``, until the k-th distance is within the searched block (or it is the grid)."""
     nx, ny, nz = dims[0], dims[1], dims[2]
-    count = 0
+    count = np.int64(0)  # not a literal 0: numba would compile the callees for that type too
     r = 0
     while True:
         x_lo, x_hi, y_lo, y_hi, z_lo, z_hi = cx - r, cx + r, cy - r, cy + r, cz - r, cz + r
@@ -230,7 +230,7 @@ def _ball(xs, order, start, dims, h, qx, qy, qz, ux, uy, uz, cx, cy, cz, slack, 
     x0, x1 = _reach(ux, cx, nx, t)
     y0, y1 = _reach(uy, cy, ny, t)
     z0, z1 = _reach(uz, cz, nz, t)
-    count = 0
+    count = np.int64(0)  # not a literal 0: numba would compile _scan_cells for that type too
     # rows from the centre out, so the buffer fills with near points first
     for a in range(2 * max(cx - x0, x1 - cx) + 1):
         ix = cx - (a + 1) // 2 if a % 2 else cx + a // 2

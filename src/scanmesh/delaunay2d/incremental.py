@@ -180,9 +180,10 @@ def _triangulate(P, order):
     N[2, 0], N[2, 1], N[2, 2] = 1, 3, 0
     T[3, 0], T[3, 1], T[3, 2] = a, c, ghost
     N[3, 0], N[3, 1], N[3, 2] = 2, 1, 0
-    m = 4
-    last = 0
-    rnd = 2463534242
+    # int64 from the start, not literals: numba would compile the callees for those types too
+    m = np.int64(4)
+    last = np.int64(0)
+    rnd = np.int64(2463534242)
     for i in range(2, u):
         p = order[i]
         if i == third:

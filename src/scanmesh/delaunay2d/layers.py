@@ -189,7 +189,7 @@ def _fill(P, loops, lstart):
     u = P.shape[0]
     T = np.empty((2 * u, 3), dtype=np.int32)
     nl = lstart.shape[0] - 1
-    cnt = 0
+    cnt = np.int64(0)  # not a literal 0: numba would compile the callees for that type too
     ok = True
     for k in range(nl - 1):
         cnt, good = _annulus(P, loops[lstart[k] : lstart[k + 1]], loops[lstart[k + 1] : lstart[k + 2]], T, cnt)

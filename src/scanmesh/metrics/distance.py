@@ -286,7 +286,7 @@ def _query(points, visit, tris, lo, hi, child, start, count):
     tri = np.empty(n, np.int64)
     closest = np.empty((n, 3))
     stack = np.empty(256, np.int64)
-    guess = 0
+    guess = np.int64(0)  # not a literal 0: numba would compile _triangle_d2 for that type too
     for r in range(n):
         i = visit[r]
         px, py, pz = points[i, 0], points[i, 1], points[i, 2]
