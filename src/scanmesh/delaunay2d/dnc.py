@@ -219,8 +219,9 @@ def _extreme(p, org, oprev, e, axis, want_max):
 @njit(cache=True)
 def _merge(p, org, onext, oprev, free, left_hull, right_hull, axis):
     """Zip two triangulations separated in ``axis`` order; returns an outer-face half-edge of the union."""
-    ldi = _extreme(p, org, oprev, left_hull, axis, True)
-    rdi = onext[_extreme(p, org, oprev, right_hull, axis, False)]
+    # np.bool_, not literals: numba would compile _extreme once for each
+    ldi = _extreme(p, org, oprev, left_hull, axis, np.bool_(True))
+    rdi = onext[_extreme(p, org, oprev, right_hull, axis, np.bool_(False))]
     # lower common tangent
     while True:
         if _ccw(p, org[rdi], org[ldi], org[ldi ^ 1]):

@@ -96,7 +96,7 @@ def legalize_star(P, T, N, stack, top, ghost):
         if u < 0:
             continue
         if in_circle(P, T, t, T[u, slot(N, u, t)], ghost):
-            u = flip(T, N, t, 0)
+            u = flip(T, N, t, np.int32(0))  # the type of j below: one compiled flip
             stack[top] = t
             stack[top + 1] = u
             top += 2
@@ -128,7 +128,7 @@ def make_delaunay(P, T, N, m):
         t = st_t[top]
         j = st_j[top]
         u = N[t, j]
-        if u < 0 or not in_circle(P, T, t, T[u, slot(N, u, t)], -1):
+        if u < 0 or not in_circle(P, T, t, T[u, slot(N, u, t)], np.int64(-1)):
             continue
         u = flip(T, N, t, j)
         flips += 1

@@ -21,6 +21,10 @@ from scanmesh.delaunay2d.flips import make_delaunay
 from scanmesh.hull.monotone import chain
 from scanmesh.predicates import incircle_xy, orient2d_xy
 
+# _in_cone's flag as np.bool_, not True/False: numba compiles a kernel once per literal
+# argument value, so a literal pair means two compiled copies.
+_YES, _NO = np.bool_(True), np.bool_(False)
+
 
 @njit(cache=True)
 def _layer_loops(x, y, seq, starts):
@@ -108,7 +112,7 @@ def _annulus(P, O, I, T, cnt):
         ib0 = I[(b - 1) % k]
         inner = b < k and _orient(P, ib, ib1, oa) < 0.0
         outer = a < m and not (
-            _in_cone(P, ib, oa, oa1, ib1, True) or _in_cone(P, ib, oa, oa1, ib0, True) or _in_cone(P, ib, ib1, ib0, oa1, False)
+            _in_cone(P, ib, oa, oa1, ib1, _YES) or _in_cone(P, ib, oa, oa1, ib0, _YES) or _in_cone(P, ib, ib1, ib0, oa1, _NO)
         )
         if inner and outer:
             inner = incircle_xy(P[oa, 0], P[oa, 1], P[oa1, 0], P[oa1, 1], P[ib, 0], P[ib, 1], P[ib1, 0], P[ib1, 1]) > 0.0

@@ -114,5 +114,7 @@ def monotone_hull(x: np.ndarray, y: np.ndarray, subset: np.ndarray | None = None
         return subset[local]
     if len(x) == 0:
         return np.empty(0, dtype=np.int64)
+    # contiguous copies of column views: one compiled specialisation (O(n) against the sort)
+    x, y = np.ascontiguousarray(x, dtype=np.float64), np.ascontiguousarray(y, dtype=np.float64)
     order, _ = lexicographic(x, y)
     return _loop(x, y, order, len(order), collinear)

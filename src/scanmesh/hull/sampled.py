@@ -48,6 +48,10 @@ SAMPLE = 1 << 17  # points binned, at most about this many (every stride-th poin
 STRIDE = 8  # ... and at most every 8th point
 MIN_POINTS = 1 << 12  # below this the monotone chain alone is faster
 PROBE = 256  # points of the give-up test
+# Flags passed to kernels as np.bool_, not True/False: numba compiles a kernel once per
+# literal argument value, so a literal pair means two compiled copies.
+_STRICT = _DOWN = np.bool_(True)
+_CLOSED = _UP = np.bool_(False)
 BLOCK = 256  # points per vectorized block of the pass
 _ERR = (3.0 + 16.0 * EPSILON) * EPSILON  # Shewchuk's orient2d error bound A (relative to |l| + |r|)
 _TINY = 2.0**-1069  # absolute bound on what underflow in the two products can add to that error
@@ -158,7 +162,7 @@ def _octagon_inside(q, hx, hy, m):
                 x = (a + b) * 0.5
                 y = (a - b) * 0.5
             vertex = q[0] <= x <= q[1] and q[2] <= y <= q[3] and q[4] <= x + y <= q[5] and q[6] <= x - y <= q[7]
-            if vertex and not inside_convex(x, y, hx, hy, m, True):
+            if vertex and not inside_convex(x, y, hx, hy, m, _STRICT):
                 return False
     return True
 
@@ -238,7 +242,7 @@ def _inward(hx, hy, m, X, Y, size, down):
     margin = max(size * 2.0**-46, 1e-300)
     for _ in range(8):
         y = Y - margin if down else Y + margin
-        if inside_convex(X, y, hx, hy, m, False):
+        if inside_convex(X, y, hx, hy, m, _CLOSED):
             return y
         margin *= 64.0
     return np.nan
@@ -287,13 +291,13 @@ def chords(hx, hy, m, k, x0, w, T):
         else:
             yu, su = _chain_at(ux, uy, XL)
             yl, sl = _chain_at(lx, ly, XL)
-            a1, au1, al1 = XL, _inward(hx, hy, m, XL, yu, su, True), _inward(hx, hy, m, XL, yl, sl, False)
+            a1, au1, al1 = XL, _inward(hx, hy, m, XL, yu, su, _DOWN), _inward(hx, hy, m, XL, yl, sl, _UP)
         if right:
             a2, au2, al2 = xmax, hy[k], hy[k]
         else:
             yu, su = _chain_at(ux, uy, XR)
             yl, sl = _chain_at(lx, ly, XR)
-            a2, au2, al2 = XR, _inward(hx, hy, m, XR, yu, su, True), _inward(hx, hy, m, XR, yl, sl, False)
+            a2, au2, al2 = XR, _inward(hx, hy, m, XR, yu, su, _DOWN), _inward(hx, hy, m, XR, yl, sl, _UP)
         if np.isnan(au1) or np.isnan(al1) or np.isnan(au2) or np.isnan(al2):
             continue
         # through an apex the chords must open towards the polygon, or the region between
@@ -360,7 +364,7 @@ def _probe(P, stride, hx, hy, m):
     for i in range(0, P.shape[0], stride):
         x = P[i, 0]
         y = P[i, 1]
-        count += not (np.isfinite(x) and np.isfinite(y) and inside_convex(x, y, hx, hy, m, True))
+        count += not (np.isfinite(x) and np.isfinite(y) and inside_convex(x, y, hx, hy, m, _STRICT))
     return count
 
 
@@ -434,7 +438,7 @@ def _filter(F, q, diagonals, fx, fy, hx, hy, m, out, limit):
                 continue
             for t in range(c0, c1):
                 if (mask >> np.uint64(t - c0)) & np.uint64(1) and not (
-                    np.isfinite(px[t]) and np.isfinite(py[t]) and inside_convex(px[t], py[t], hx, hy, m, True)
+                    np.isfinite(px[t]) and np.isfinite(py[t]) and inside_convex(px[t], py[t], hx, hy, m, _STRICT)
                 ):
                     out[k] = listed[t]
                     k += 1

@@ -389,7 +389,7 @@ def _prune_fans_at(faces, twin, reason, order, dropped, n):
     start, corners = _corner_lists(faces, reason, _vertices_of(faces, dropped, n))
     mark = np.full(faces.shape[0], -1, np.int64)
     fan = np.empty(corners.shape[0], np.int64)
-    tag = 0
+    tag = np.int64(0)  # not a literal: numba would compile _fan_size for Literal[int](0) too
     for v in range(n):
         base = tag
         for p in range(start[v], start[v + 1]):
@@ -408,7 +408,7 @@ def _several_fans(faces, twin, reason, dropped, n):
     none = np.zeros(0, np.int64)
     for v in range(n):
         count = start[v + 1] - start[v]
-        if count > 1 and _fan_size(faces, twin, reason, corners[start[v]], none, -1) != count:
+        if count > 1 and _fan_size(faces, twin, reason, corners[start[v]], none, np.int64(-1)) != count:
             return True
     return False
 
