@@ -3,8 +3,8 @@
     python -m benchmarks.bench_first_call [--runs 3] [--no-cold]
 
 Each run clones this repository (its committed HEAD) into a new folder with ``shared/``
-beside it, times ``./dev scanmesh demo`` there (a new venv, the install, ``scanmesh
-precompile``, the demo), then runs every verb on the shared data twice: its first call
+beside it, times ``./dev scanmesh demo`` there in its three stages (a new venv and the
+install, ``scanmesh precompile``, the demo), then runs every verb on the shared data twice: its first call
 (what the install left in the cache) and a second, warm one. With cold runs (default)
 each verb runs once more against an empty cache (``NUMBA_CACHE_DIR``): the wait of a pip
 install whose user never ran ``scanmesh precompile``. Medians over the runs; whether the
@@ -68,7 +68,11 @@ def _one_run(root: Path, cold: bool) -> dict:
     env = {k: v for k, v in os.environ.items() if not k.startswith(("NUMBA_CACHE_DIR", "SCANMESH_"))}
     env["SCANMESH_JIT_LOG"] = "1"
     row: dict = {}
-    row["fresh clone: ./dev scanmesh demo"], _ = _timed(["./dev", "scanmesh", "demo", "--out", str(root / "demo0")], clone, env)
+    # ./dev scanmesh demo in its three stages, each timed: venv + install, precompile, demo
+    row["install"], _ = _timed(["./dev", "true"], clone, {**env, "SCANMESH_PRECOMPILE": "0"})
+    row["precompile"], _ = _timed(["./dev", "true"], clone, env)
+    row["demo"], _ = _timed(["./dev", "scanmesh", "demo", "--out", str(root / "demo0")], clone, env)
+    row["fresh clone: ./dev scanmesh demo"] = row["install"] + row["precompile"] + row["demo"]
     scanmesh = str(clone / ".venv" / "bin" / "scanmesh")
     data = root / "shared" / "data"
     for name, args, product in VERBS:
@@ -110,7 +114,8 @@ def main(argv: list[str]) -> int:
               flush=True)
     med = lambda key, sub=None: float(np.median([r[key] if sub is None else r[key][sub] for r in rows]))  # noqa: E731
     print(f"\n{args.runs} runs, {time.strftime('%Y-%m-%d')}, {os.cpu_count()} CPUs, load {load:.1f} at the start; medians\n")
-    print(f"fresh clone, `./dev scanmesh demo` (venv, install, precompile, demo): {med('fresh clone: ./dev scanmesh demo'):.1f} s\n")
+    print(f"fresh clone, `./dev scanmesh demo`: {med('fresh clone: ./dev scanmesh demo'):.1f} s = venv and install "
+          f"{med('install'):.1f} s + precompile {med('precompile'):.1f} s + demo {med('demo'):.1f} s\n")
     cold_head = " | cold (empty cache)" if not args.no_cold else ""
     print(f"| verb | first call after install | warm | first / warm{cold_head} | first call compiled | same output |")
     print("|---|---:|---:|---:|" + ("---:|" if not args.no_cold else "") + "---|---|")
