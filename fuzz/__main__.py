@@ -46,7 +46,8 @@ def tempfile_dir() -> str:
 def run_hypothesis(seed: int, extra: list[str]) -> int:
     """The hypothesis tests only (hypothesis marks every @given test ``hypothesis``), with fresh random draws."""
     env = dict(os.environ, SCANMESH_HYPOTHESIS="explore")
-    command = [sys.executable, "-m", "pytest", "-q", "-m", "hypothesis", f"--hypothesis-seed={seed}", *(extra or ["tests"])]
+    paths = [] if any(not a.startswith("-") for a in extra) else ["tests"]  # the tests folder unless given paths
+    command = [sys.executable, "-m", "pytest", "-q", "-m", "hypothesis", f"--hypothesis-seed={seed}", *extra, *paths]
     print(f"fuzz: SCANMESH_HYPOTHESIS=explore {' '.join(command[1:])}", flush=True)
     return subprocess.call(command, env=env, cwd=ROOT)
 
