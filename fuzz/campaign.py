@@ -10,6 +10,7 @@ distinct finding (format, category, exception type, raising line).
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import random
@@ -94,10 +95,11 @@ class Campaign:
         read_fd, write_fd = os.pipe()
         stderr_path = self.scratch / f"worker{index}.stderr"
         env = dict(os.environ, RUST_BACKTRACE="1", PYTHONFAULTHANDLER="1")
-        process = subprocess.Popen(
-            [sys.executable, "-m", "fuzz.worker", str(write_fd)], stdin=subprocess.PIPE, stdout=subprocess.DEVNULL,
-            stderr=open(stderr_path, "wb"), pass_fds=(write_fd,), env=env, cwd=Path(__file__).resolve().parents[1],
-        )
+        with open(stderr_path, "wb") as stderr:  # the child keeps its own descriptor
+            process = subprocess.Popen(
+                [sys.executable, "-m", "fuzz.worker", str(write_fd)], stdin=subprocess.PIPE, stdout=subprocess.DEVNULL,
+                stderr=stderr, pass_fds=(write_fd,), env=env, cwd=Path(__file__).resolve().parents[1],
+            )
         os.close(write_fd)
         folder = self.scratch / f"w{index}"
         folder.mkdir(exist_ok=True)
@@ -162,10 +164,8 @@ class Campaign:
             worker.process.kill()
         worker.process.wait()
         os.close(worker.reply_fd)
-        try:
+        with contextlib.suppress(OSError):
             worker.process.stdin.close()
-        except OSError:
-            pass
         text = worker.stderr_path.read_bytes()[-6000:].decode("utf-8", "replace")
         return text
 
@@ -203,7 +203,7 @@ class Campaign:
     # -- the run -----------------------------------------------------------------------------
     def run(self, formats: list[str], cases: int, *, time_limit: float | None = None, progress_every: float = 60.0) -> Tally:
         start = time.monotonic()
-        next_number = {fmt: 0 for fmt in formats}
+        next_number = dict.fromkeys(formats, 0)
         rng = random.Random(f"{self.seed_value}/cli")
         pending = [fmt for fmt in formats for _ in range(1)]
         self.workers = [self._start_worker(i) for i in range(self.n_workers)]
@@ -212,7 +212,7 @@ class Campaign:
         try:
             while True:
                 # hand out work
-                for index, worker in enumerate(self.workers):
+                for worker in self.workers:
                     if worker.case is not None:
                         continue
                     open_formats = [f for f in pending if next_number[f] < cases]

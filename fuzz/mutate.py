@@ -154,7 +154,7 @@ def binary_fields(fmt: str, data: bytes) -> list[tuple[int, int]]:
         if fmt == "laz" and point_offset + 8 <= len(data):
             fields.append((point_offset, 8))  # the chunk table's offset
             table = struct.unpack_from("<q", data, point_offset)[0]
-            if 0 <= table and table + 8 <= len(data):
+            if table >= 0 and table + 8 <= len(data):
                 fields += [(table, 4), (table + 4, 4)]  # version, number of chunks
     elif fmt == "pcd-compressed":
         end = header_end(fmt, data)
@@ -207,7 +207,7 @@ def _nan_payload(rng: random.Random, fmt: str, data: bytearray, start: int) -> N
         at = start + rng.randrange(0, max(1, (len(data) - start) // width)) * width
         data[at:at + width] = value
         return
-    numbers = [m for m in NUMBER.finditer(bytes(data[start:start + 65536]))]
+    numbers = list(NUMBER.finditer(bytes(data[start:start + 65536])))
     if numbers:
         m = rng.choice(numbers)
         data[start + m.start():start + m.end()] = rng.choice([b"nan", b"inf", b"-inf", b"NaN", b"1e400", b"-1e400", b"nan(0x1)", b"Infinity"])

@@ -37,7 +37,7 @@ def test_lying_counts_fail_before_allocating(name):
         scanmesh.read(MALFORMED / name)
     tracemalloc.start()
     try:
-        with pytest.raises(ScanmeshError, match="claims|size|truncated|holds"):
+        with pytest.raises(ScanmeshError, match=r"claims|size|truncated|holds"):
             scanmesh.read(MALFORMED / name)
         _, peak = tracemalloc.get_traced_memory()
     finally:
@@ -109,9 +109,8 @@ def test_signalling_nan_gives_the_error_and_no_numpy_warning(tmp_path):
     head = b"ply\nformat binary_little_endian 1.0\nelement vertex 3\nproperty float x\nproperty float y\nproperty float z\nend_header\n"
     f = tmp_path / "snan.ply"
     f.write_bytes(head + pts.tobytes())
-    with _no_warnings():
-        with pytest.raises(InvalidDataError, match="1 of 3 points have NaN"):
-            scanmesh.read(f)
+    with _no_warnings(), pytest.raises(InvalidDataError, match="1 of 3 points have NaN"):
+        scanmesh.read(f)
 
 
 class _no_warnings:
@@ -202,8 +201,8 @@ def test_fuzz_text_readers_only_raise_scanmesh_errors(tmp_path, ext, edits, cut,
 @pytest.mark.parametrize("name, data", [
     ("control_chars_pcd_type.pcd", b"VERSION .7\nFIELDS x y z\nSIZE 4 4 4\nTYPE \x1b[31m F F\nCOUNT 1 1 1\nWIDTH 1\nDATA ascii\n0 0 0\n"),
     ("control_chars_xyz_header.xyz", b"x\x01 y\x07 z\x1b\n0 0 0\n"),
-    ("control_chars_ply_element.ply", b"ply\nformat ascii 1.0\nelement vertex 1\nproperty float x\nproperty float y\n"
-                                      b"property float z\nelement \x1b]0;owned\x07 1\nproperty float w\nend_header\n0 0 0\n"),
+    ("control_chars_ply_element.ply", (b"ply\nformat ascii 1.0\nelement vertex 1\nproperty float x\nproperty float y\n"
+                                       b"property float z\nelement \x1b]0;owned\x07 1\nproperty float w\nend_header\n0 0 0\n")),
 ])
 def test_control_characters_from_the_file_are_escaped_in_the_message(tmp_path, capsys, name, data):
     # fuzz finding (issue 17): readers quoted header words raw, so an error line could carry ESC/BEL/NUL to the terminal

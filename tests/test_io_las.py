@@ -78,7 +78,7 @@ def test_truncated_and_garbage_files(written, tmp_path):
     assert "truncated" in str(exc.value)
     raw = paths["laz"].read_bytes()
     (tmp_path / "t.laz").write_bytes(raw[: len(raw) // 2])
-    with pytest.raises(FormatError, match="LAZ (chunk table|point data cannot be decompressed)"):
+    with pytest.raises(FormatError, match=r"LAZ (chunk table|point data cannot be decompressed)"):
         scanmesh.read(tmp_path / "t.laz")
     (tmp_path / "g.las").write_bytes(b"not a las file at all" * 20)
     with pytest.raises(FormatError, match="LASF signature"):
@@ -155,7 +155,7 @@ def _damaged_files(tmp_path):
     d = bytearray(base)
     struct.pack_into("<I", d, 107, 4_000_000_000)  # more points than the chunks can hold
     put("laz_count_beyond_chunks.laz", d)
-    many, offset5, _ = _bun_like_laz(tmp_path, chunk_size=50)
+    many, _, _ = _bun_like_laz(tmp_path, chunk_size=50)
     d = bytearray(many)
     struct.pack_into("<I", d, 100, 0xFFFFFFFF)  # VLR count: laspy looped over 4e9 VLRs (a hang)
     put("laz_vlr_count_4e9.laz", d)

@@ -24,7 +24,9 @@ def read_text(tmp_path, text, **options):
 def naive_obj(path):
     """The oracle: a plain Python reading of v / vn / triangle f lines."""
     V, N, F = [], [], []
-    for line in open(path):
+    with open(path) as handle:
+        lines = handle.read().splitlines()
+    for line in lines:
         t = line.split()
         if t and t[0] == "v":
             V.append([float(x) for x in t[1:4]])

@@ -118,7 +118,7 @@ def test_kinect_frames_are_organized_with_holes(shared_data, name, finite):
     assert np.all(np.diff(filled) > 0)  # points are stored in row-major pixel order
     assert cloud.metadata["encoding"] == "binary_compressed"
     np.testing.assert_allclose(cloud.viewpoint, np.diag([1.0, -1.0, -1.0, 1.0]), atol=1e-15)  # VIEWPOINT 0 0 0 0 1 0 0
-    assert 1.5 < cloud.points[:, 2].min() and cloud.points[:, 2].max() < 3.2
+    assert cloud.points[:, 2].min() > 1.5 and cloud.points[:, 2].max() < 3.2
 
 
 @pytest.mark.parametrize("name, count, ymax", [("samp11-utm.pcd", 38_010, 5.40385e6), ("samp11-utm-ground.pcd", 21_786, 5.40385e6)])

@@ -299,7 +299,8 @@ def test_triangle_strips_match_reference(put, rows, encoding):
 
 def test_strip_with_unsigned_restart_and_bad_entry(put):
     verts = SQUARE
-    unsigned = encode([("vertex", XYZ, verts), ("tristrips", [("vertex_indices", ("int", "uint"))], [([0, 1, 2, 2**32 - 1, 1, 2, 3],)])], "binary_little_endian")
+    strips = [("vertex_indices", ("int", "uint"))]
+    unsigned = encode([("vertex", XYZ, verts), ("tristrips", strips, [([0, 1, 2, 2**32 - 1, 1, 2, 3],)])], "binary_little_endian")
     assert ply.read(put(unsigned)).faces.tolist() == [[0, 1, 2], [1, 2, 3]]
     bad = encode([("vertex", XYZ, verts), ("tristrips", [("vertex_indices", ("int", "int"))], [([0, 1, 2, -3],)])])
     with pytest.raises(FormatError, match="-3"):

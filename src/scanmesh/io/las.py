@@ -241,7 +241,7 @@ def _check_chunks(path, handle, laszip: tuple[bytes, int], *, record: int, count
         entries = lazrs.read_chunk_table(handle, lazrs.LazVlr(vlr))
     except (KeyboardInterrupt, SystemExit):
         raise
-    except BaseException:  # lazrs's own error types, or a Rust panic; all mean "damaged"
+    except BaseException:  # noqa: BLE001 - lazrs's own error types, or a Rust panic; all mean "damaged"
         raise _bad(path, "its LAZ chunk table does not decode", offset=table) from None
     chunk_bytes = [b for _, b in entries]
     points = [p for p, _ in entries]
@@ -338,7 +338,7 @@ def read(path, *, drop_invalid: bool = False):
         raise FormatError("not enough memory to decode the points", path=path) from None
     except (KeyboardInterrupt, SystemExit):
         raise
-    except BaseException as exc:  # laspy and lazrs raise many types (a Rust panic is a BaseException); all mean "cannot read"
+    except BaseException as exc:  # noqa: BLE001 - laspy and lazrs raise many types (a Rust panic is a BaseException); all mean "cannot read"
         if isinstance(exc, laspy.errors.LazError) and "backend" in str(exc).lower():
             raise MissingDependencyError("reading LAZ needs a LAZ backend (lazrs)", path=path, hint=_HINT) from None
         what = "LAZ point data cannot be decompressed" if compressed else "not a readable LAS file"

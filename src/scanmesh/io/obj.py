@@ -16,9 +16,22 @@ from numba import njit
 
 from ..errors import FormatError, InvalidDataError
 from .atomic import atomic_output
+from .text import (
+    BAD,
+    SLOW,
+    colors_to_uint8,
+    exact_floats,
+    is_space,
+    line_text,
+    load_bytes,
+    parse_float,
+    parse_int,
+    record_slow,
+    skip_blank,
+    skip_line,
+    write_rows,
+)
 from .validate import finish
-from .text import (BAD, SLOW, colors_to_uint8, exact_floats, is_space, line_text, load_bytes, parse_float, parse_int,
-                  record_slow, skip_blank, skip_line, write_rows)
 
 E_TOKEN, E_STATEMENT, E_VCOUNT, E_VNCOUNT, E_FEW, E_ZERO, E_RANGE, E_NRANGE = range(1, 9)
 

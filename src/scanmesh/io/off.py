@@ -16,8 +16,8 @@ from numba import njit
 
 from ..errors import FormatError, InvalidDataError, UnsupportedFormatError
 from .atomic import atomic_output
-from .validate import check_fits, finish
 from .text import BAD, colors_to_uint8, is_space, line_text, load_bytes, parse_int, skip_blank, skip_line, table, write_rows
+from .validate import check_fits, finish
 
 E_TOKEN, E_FEW, E_MISSING, E_RANGE, E_SHORT = range(1, 6)
 _KEYWORD = re.compile(rb"(ST)?(C)?(N)?(4)?(n)?OFF")

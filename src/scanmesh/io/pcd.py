@@ -28,8 +28,8 @@ from ..transforms import matrix_to_quaternion, quaternion_to_matrix, rigid
 from . import lzf
 from .atomic import atomic_output
 from .conf import pose_numbers, scaled_quaternion
-from .validate import check_fits, finish
 from .text import colors_to_uint8, load_bytes, table, write_rows
+from .validate import check_fits, finish
 
 _TYPES = {
     ("I", 1): "i1", ("I", 2): "<i2", ("I", 4): "<i4", ("I", 8): "<i8",
@@ -147,7 +147,7 @@ def parse_header(path, buf: np.ndarray) -> Header:
     if encoding not in _ENCODINGS:
         raise FormatError(f"DATA {' '.join(values)!r}: expected ascii, binary or binary_compressed", path=path, line=line)
     version = entries["VERSION"][0][0] if entries.get("VERSION", ([], 0))[0] else ""
-    if len(set(f for f in fields if f != "_")) != len([f for f in fields if f != "_"]):
+    if len({f for f in fields if f != "_"}) != len([f for f in fields if f != "_"]):
         raise FormatError("a field name appears twice in FIELDS", path=path, line=fields_line)
     return Header(version, tuple(fields), tuple(dtypes), tuple(counts), width, height, points, viewpoint,
                   encoding, data_start, data_line)

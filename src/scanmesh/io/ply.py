@@ -61,6 +61,7 @@ see its docstring for the types chosen.
 
 from __future__ import annotations
 
+import itertools
 import mmap
 import os
 from dataclasses import dataclass, field
@@ -621,7 +622,7 @@ def _float_matrix(columns: list[np.ndarray]) -> np.ndarray:
     if (
         first.dtype.isnative
         and all(c.dtype == first.dtype and c.strides == first.strides for c in columns)
-        and all(b - a == step for a, b in zip(address, address[1:]))
+        and all(b - a == step for a, b in itertools.pairwise(address))
     ):
         side_by_side = np.lib.stride_tricks.as_strided(
             first, shape=(len(first), len(columns)), strides=(first.strides[0], step), writeable=False

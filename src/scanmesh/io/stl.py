@@ -16,8 +16,8 @@ from numba import njit
 from ..errors import FormatError, InvalidDataError, UnsupportedFormatError
 from ..geometry import Mesh
 from .atomic import atomic_output
-from .validate import finish
 from .text import BAD, SLOW, SLOW_ROOM, fill_slow, is_space, line_text, load_bytes, parse_float, record_slow, write_rows
+from .validate import finish
 
 _RECORD = np.dtype([("normal", "<f4", (3,)), ("corners", "<f4", (3, 3)), ("attribute", "<u2")])
 

@@ -16,8 +16,8 @@ import numpy as np
 
 from ..errors import FormatError
 from .atomic import atomic_output
-from .validate import finish
 from .text import SEPARATORS, colors_to_uint8, first_lines, load_bytes, table, write_rows
+from .validate import finish
 
 _ALIASES = {
     "x": "x", "y": "y", "z": "z",
