@@ -51,11 +51,12 @@ def _bad(path, message: str, *, offset: int | None = None):
 def _check_header(path) -> _Chunks | None:
     """Check the LAS header, its VLRs and EVLRs, and for LAZ the chunk table, before laspy reads them.
 
-    For LAZ, the chunks to decode (:class:`_Chunks`); None for uncompressed data. Everything laspy and lazrs size an allocation or a
-    loop by is checked against the file's size first: the header and VLR sizes, the
-    point offset, the VLR and EVLR counts and lengths, the point count times the record
-    size (LAS), and for LAZ the laszip VLR, the chunk table's offset and chunk count,
-    and each chunk's bytes and points (see :func:`_check_chunks`).
+    For LAZ, the chunks to decode (:class:`_Chunks`); None for uncompressed data.
+    Everything laspy and lazrs size an allocation or a loop by is checked against the
+    file's size first: the header and VLR sizes, the point offset, the VLR and EVLR
+    counts and lengths, the point count times the record size (LAS), and for LAZ the
+    laszip VLR, the chunk table's offset and chunk count, and each chunk's bytes and
+    points (see :func:`_check_chunks`).
     """
     size = os.path.getsize(path)
     with open(path, "rb") as handle:
@@ -259,21 +260,22 @@ def _check_chunks(path, handle, laszip: tuple[bytes, int], *, record: int, count
         held = chunk_size * n_chunks
     if compressor == 3:
         _check_layers(path, handle, vlr, n_items, record=record, start=start, chunk_bytes=chunk_bytes)
-    if count > held or count > MAX_POINTS_PER_BYTE * sum(chunk_bytes):
-        raise FormatError(f"header claims {count:,} points but the LAZ chunks hold at most {min(held, MAX_POINTS_PER_BYTE * sum(chunk_bytes)):,}",
+    most = min(held, MAX_POINTS_PER_BYTE * sum(chunk_bytes))
+    if count > most:
+        raise FormatError(f"header claims {count:,} points but the LAZ chunks hold at most {most:,}",
                           path=path, hint="the file is truncated or its header is wrong")
     # The header's count, chunk by chunk: lazrs then decodes each chunk's points exactly into
     # the output (its streaming reader also sized a buffer by the whole chunk size).
-    table, left = [], count
+    decode, left = [], count
     for p, b in entries:
         if left == 0:
             break
-        table.append((min(chunk_size if not variable else p, left), b))
-        left -= table[-1][0]
-    return _Chunks(vlr, start, table)
+        decode.append((min(p if variable else chunk_size, left), b))
+        left -= decode[-1][0]
+    return _Chunks(vlr, start, decode)
 
 
-_CHUNK = 1_000_000  # points decoded at a time
+_CHUNK = 1_000_000  # LAS points read at a time
 
 
 def _cause(exc: BaseException) -> str:
