@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import argparse
 import hashlib
+import json
 import os
 import subprocess
 import sys
@@ -69,10 +70,13 @@ def _one_run(root: Path, cold: bool) -> dict:
     env["SCANMESH_JIT_LOG"] = "1"
     row: dict = {}
     # ./dev scanmesh demo in its three stages, each timed: venv + install, precompile, demo
-    row["install"], _ = _timed(["./dev", "true"], clone, {**env, "SCANMESH_PRECOMPILE": "0"})
-    row["precompile"], _ = _timed(["./dev", "true"], clone, env)
-    row["demo"], _ = _timed(["./dev", "scanmesh", "demo", "--out", str(root / "demo0")], clone, env)
-    row["fresh clone: ./dev scanmesh demo"] = row["install"] + row["precompile"] + row["demo"]
+    stages = {
+        "install": (["./dev", "true"], {**env, "SCANMESH_PRECOMPILE": "0"}),
+        "precompile": (["./dev", "true"], env),
+        "demo": (["./dev", "scanmesh", "demo", "--out", str(root / "demo0")], env),
+    }
+    row["stages"] = {name: _timed(argv, clone, stage_env)[0] for name, (argv, stage_env) in stages.items()}
+    row["fresh clone"] = sum(row["stages"].values())
     scanmesh = str(clone / ".venv" / "bin" / "scanmesh")
     data = root / "shared" / "data"
     for name, args, product in VERBS:
@@ -101,6 +105,7 @@ def main(argv: list[str]) -> int:
     parser = argparse.ArgumentParser(prog="bench_first_call", description=__doc__.split("\n")[0])
     parser.add_argument("--runs", type=int, default=3)
     parser.add_argument("--no-cold", action="store_true", help="skip the runs against an empty cache")
+    parser.add_argument("--save", metavar="JSON", help="also write every run's figures to this file")
     args = parser.parse_args(argv)
     if not (SHARED / "data" / "MANIFEST.md").is_file():
         print(f"bench_first_call: skipped, no shared data at {SHARED / 'data'}")
@@ -110,12 +115,15 @@ def main(argv: list[str]) -> int:
     for r in range(args.runs):
         with tempfile.TemporaryDirectory(prefix=f"scanmesh-first-call-{r}-") as tmp:
             rows.append(_one_run(Path(tmp), not args.no_cold))
-        print(f"run {r + 1}/{args.runs}: fresh clone ./dev scanmesh demo {rows[-1]['fresh clone: ./dev scanmesh demo']:.1f} s",
-              flush=True)
+        stages = ", ".join(f"{k} {v:.1f} s" for k, v in rows[-1]["stages"].items())
+        print(f"run {r + 1}/{args.runs}: fresh clone ./dev scanmesh demo {rows[-1]['fresh clone']:.1f} s ({stages}), "
+              f"load {os.getloadavg()[0]:.1f}", flush=True)
+        if args.save:
+            Path(args.save).write_text(json.dumps(rows, indent=1))
     med = lambda key, sub=None: float(np.median([r[key] if sub is None else r[key][sub] for r in rows]))  # noqa: E731
     print(f"\n{args.runs} runs, {time.strftime('%Y-%m-%d')}, {os.cpu_count()} CPUs, load {load:.1f} at the start; medians\n")
-    print(f"fresh clone, `./dev scanmesh demo`: {med('fresh clone: ./dev scanmesh demo'):.1f} s = venv and install "
-          f"{med('install'):.1f} s + precompile {med('precompile'):.1f} s + demo {med('demo'):.1f} s\n")
+    print(f"fresh clone, `./dev scanmesh demo`: {med('fresh clone'):.1f} s; venv and install {med('stages', 'install'):.1f} s, "
+          f"precompile {med('stages', 'precompile'):.1f} s, demo {med('stages', 'demo'):.1f} s\n")
     cold_head = " | cold (empty cache)" if not args.no_cold else ""
     print(f"| verb | first call after install | warm | first / warm{cold_head} | first call compiled | same output |")
     print("|---|---:|---:|---:|" + ("---:|" if not args.no_cold else "") + "---|---|")
