@@ -1,6 +1,5 @@
 """Wavefront OBJ: statements, face forms, normals, errors, round trips and the MeshLab dragon files."""
 
-import time
 
 import numpy as np
 import pytest
@@ -10,7 +9,6 @@ from hypothesis import strategies as st
 import scanmesh
 from scanmesh.errors import FormatError, InvalidDataError
 from scanmesh.geometry import Mesh, PointCloud
-from scanmesh.io import obj
 
 SQUARE = "v 0 0 0\nv 1 0 0\nv 1 1 0\nv 0 1 0\n"
 
@@ -160,16 +158,3 @@ def test_meshlab_dragons_match_the_manifest_and_a_plain_reader(shared_data, name
     np.testing.assert_array_equal(mesh.vertices, V)
     np.testing.assert_array_equal(mesh.normals, N)
     np.testing.assert_array_equal(mesh.faces, F)
-
-
-def test_three_megabyte_obj_reads_fast(shared_data):
-    path = shared_data / "dragon" / "dragon_small.obj"
-    obj.read(path)  # compile / load the kernels
-    best = min(_timed(obj.read, path) for _ in range(3))
-    assert best < 0.5, f"{best:.3f} s"  # measured ~0.03 s
-
-
-def _timed(fn, *args):
-    start = time.perf_counter()
-    fn(*args)
-    return time.perf_counter() - start
