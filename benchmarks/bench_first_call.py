@@ -1,6 +1,6 @@
 """The first call a user waits for: a fresh clone, installed, then each verb's first call.
 
-    python -m benchmarks.bench_first_call [--runs 3] [--no-cold]
+    python -m benchmarks.bench_first_call [--runs 3] [--no-cold] [--commit REF ...]
 
 Each run clones this repository (its committed HEAD) into a new folder with ``shared/``
 beside it, times ``./dev scanmesh demo`` there in its three stages (a new venv and the
@@ -62,9 +62,10 @@ def _digest(folder: Path, product: str | None, out: subprocess.CompletedProcess)
     return hashlib.sha1(data).hexdigest()
 
 
-def _one_run(root: Path, cold: bool) -> dict:
+def _one_run(root: Path, commit: str, cold: bool) -> dict:
     clone = root / "main"
     subprocess.run(["git", "clone", "--quiet", str(REPO), str(clone)], check=True)
+    subprocess.run(["git", "-C", str(clone), "checkout", "--quiet", commit], check=True)
     (root / "shared").symlink_to(SHARED)
     env = {k: v for k, v in os.environ.items() if not k.startswith(("NUMBA_CACHE_DIR", "SCANMESH_"))}
     env["SCANMESH_JIT_LOG"] = "1"
@@ -89,7 +90,8 @@ def _one_run(root: Path, cold: bool) -> dict:
             seconds[label], out = _timed(argv, clone, env)
             digests.append(_digest(folder, product, out))
             if label == "first":
-                seconds["compiled"] = out.stderr.strip().splitlines()[-1].split(": ", 1)[-1]
+                said = [line for line in out.stderr.splitlines() if ": compiled " in line]  # SCANMESH_JIT_LOG
+                seconds["compiled"] = said[-1].split(": ", 1)[-1] if said else "not reported"
         seconds["same output"] = None if product is None else digests[0] == digests[1]
         if cold:
             folder = root / f"cold-{name.split()[0]}"
@@ -106,35 +108,43 @@ def main(argv: list[str]) -> int:
     parser.add_argument("--runs", type=int, default=3)
     parser.add_argument("--no-cold", action="store_true", help="skip the runs against an empty cache")
     parser.add_argument("--save", metavar="JSON", help="also write every run's figures to this file")
+    parser.add_argument("--commit", action="append", metavar="REF",
+                        help="a commit to measure (repeat to compare, runs interleaved); default HEAD")
     args = parser.parse_args(argv)
     if not (SHARED / "data" / "MANIFEST.md").is_file():
         print(f"bench_first_call: skipped, no shared data at {SHARED / 'data'}")
         return 0
     load = os.getloadavg()[0]
-    rows = []
+    # rounds of one run per commit, so a slow spell of the machine falls on all of them
+    rows: dict = {commit: [] for commit in args.commit or ["HEAD"]}
     for r in range(args.runs):
-        with tempfile.TemporaryDirectory(prefix=f"scanmesh-first-call-{r}-") as tmp:
-            rows.append(_one_run(Path(tmp), not args.no_cold))
-        stages = ", ".join(f"{k} {v:.1f} s" for k, v in rows[-1]["stages"].items())
-        print(f"run {r + 1}/{args.runs}: fresh clone ./dev scanmesh demo {rows[-1]['fresh clone']:.1f} s ({stages}), "
-              f"load {os.getloadavg()[0]:.1f}", flush=True)
-        if args.save:
-            Path(args.save).write_text(json.dumps(rows, indent=1))
-    med = lambda key, sub=None: float(np.median([r[key] if sub is None else r[key][sub] for r in rows]))  # noqa: E731
-    print(f"\n{args.runs} runs, {time.strftime('%Y-%m-%d')}, {os.cpu_count()} CPUs, load {load:.1f} at the start; medians\n")
-    print(f"fresh clone, `./dev scanmesh demo`: {med('fresh clone'):.1f} s; venv and install {med('stages', 'install'):.1f} s, "
-          f"precompile {med('stages', 'precompile'):.1f} s, demo {med('stages', 'demo'):.1f} s\n")
-    cold_head = " | cold (empty cache)" if not args.no_cold else ""
-    print(f"| verb | first call after install | warm | first / warm{cold_head} | first call compiled | same output |")
-    print("|---|---:|---:|---:|" + ("---:|" if not args.no_cold else "") + "---|---|")
-    for name, *_ in VERBS:
-        first, warm = med(name, "first"), med(name, "warm")
-        cold = f" | {med(name, 'cold'):.1f} s" if not args.no_cold else ""
-        same = [r[name]["same output"] for r in rows]
-        same = "n/a" if same[0] is None else ("yes" if all(same) else "NO")
-        print(f"| {name} | {first:.2f} s | {warm:.2f} s | {first / warm:.2f}{cold} | {rows[-1][name]['compiled']} | {same} |")
+        for commit, done in rows.items():
+            with tempfile.TemporaryDirectory(prefix=f"scanmesh-first-call-{r}-") as tmp:
+                done.append(_one_run(Path(tmp), commit, not args.no_cold))
+            stages = ", ".join(f"{k} {v:.1f} s" for k, v in done[-1]["stages"].items())
+            print(f"run {r + 1}/{args.runs} of {commit}: fresh clone ./dev scanmesh demo {done[-1]['fresh clone']:.1f} s "
+                  f"({stages}), load {os.getloadavg()[0]:.1f}", flush=True)
+            if args.save:
+                Path(args.save).write_text(json.dumps(rows, indent=1))
+    print(f"\n{args.runs} runs each, {time.strftime('%Y-%m-%d')}, {os.cpu_count()} CPUs, load {load:.1f} at the start; medians")
+    for commit, done in rows.items():
+        _table(commit, done, cold=not args.no_cold)
     return 0
 
+
+def _table(commit: str, rows: list[dict], *, cold: bool) -> None:
+    med = lambda key, sub=None: float(np.median([r[key] if sub is None else r[key][sub] for r in rows]))  # noqa: E731
+    print(f"\n{commit}: fresh clone, `./dev scanmesh demo`: {med('fresh clone'):.1f} s; venv and install "
+          f"{med('stages', 'install'):.1f} s, precompile {med('stages', 'precompile'):.1f} s, demo {med('stages', 'demo'):.1f} s\n")
+    cold_head = " | cold (empty cache)" if cold else ""
+    print(f"| verb | first call after install | warm | first / warm{cold_head} | first call compiled | same output |")
+    print("|---|---:|---:|---:|" + ("---:|" if cold else "") + "---|---|")
+    for name, *_ in VERBS:
+        first, warm = med(name, "first"), med(name, "warm")
+        cold_cell = f" | {med(name, 'cold'):.1f} s" if cold else ""
+        same = [r[name]["same output"] for r in rows]
+        same = "n/a" if same[0] is None else ("yes" if all(same) else "NO")
+        print(f"| {name} | {first:.2f} s | {warm:.2f} s | {first / warm:.2f}{cold_cell} | {rows[-1][name]['compiled']} | {same} |")
 
 if __name__ == "__main__":
     sys.exit(main(sys.argv[1:]))
