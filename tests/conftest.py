@@ -1,7 +1,8 @@
 """Shared fixtures: where the real scan data lives; the hypothesis profiles.
 
 The test suite is deterministic: hypothesis draws its examples from a fixed derandomized
-sequence (profile ``deterministic``), so ``./dev test`` and CI can never fail on a draw.
+sequence (profile ``deterministic``) with no deadline, so ``./dev test`` and CI can never
+fail on a draw or on the machine's load.
 ``./dev fuzz`` sets ``SCANMESH_HYPOTHESIS=explore`` to draw fresh random examples each run;
 what it finds becomes a fixed regression case.
 """
@@ -12,10 +13,12 @@ import os
 from pathlib import Path
 
 import pytest
-from hypothesis import settings
+from hypothesis import HealthCheck, settings
 
-settings.register_profile("deterministic", derandomize=True, database=None, print_blob=True)
-settings.register_profile("explore", derandomize=False, print_blob=True)
+# Nothing timed either: a loaded machine must not fail a test by a deadline or a too-slow check.
+_UNTIMED = {"deadline": None, "suppress_health_check": [HealthCheck.too_slow]}
+settings.register_profile("deterministic", derandomize=True, database=None, print_blob=True, **_UNTIMED)
+settings.register_profile("explore", derandomize=False, print_blob=True, **_UNTIMED)
 settings.load_profile(os.environ.get("SCANMESH_HYPOTHESIS", "deterministic"))
 
 SHARED_DATA = Path(os.environ.get("SCANMESH_SHARED_DATA", Path(__file__).resolve().parents[1].parent / "shared" / "data"))

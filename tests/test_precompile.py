@@ -1,4 +1,8 @@
-"""``scanmesh precompile`` fills the cache so that the verbs' first calls on real scans compile nothing."""
+"""``scanmesh precompile`` fills the cache so that the verbs' first calls on real scans compile nothing.
+
+The cache is a folder of the test's own (``NUMBA_CACHE_DIR``), empty at the start, so what
+the verbs find there is what ``precompile`` put there, not what earlier runs left.
+"""
 
 import os
 import subprocess
@@ -27,11 +31,12 @@ def test_bad_worker_count_is_one_error_line():
 
 
 @pytest.fixture(scope="module")
-def precompiled():
-    out = _scanmesh("precompile")
+def precompiled(tmp_path_factory):
+    cache = {"NUMBA_CACHE_DIR": str(tmp_path_factory.mktemp("numba-cache"))}
+    out = _scanmesh("precompile", env=cache)
     assert out.returncode == 0, out.stderr
-    assert out.stdout.startswith(f"precompile: {len(JOBS)} jobs on ")
-    return out
+    assert out.stdout.startswith(f"precompile: {len(JOBS)} jobs on ") and "compiled " in out.stdout
+    return cache
 
 
 @pytest.mark.parametrize(
@@ -47,11 +52,14 @@ def precompiled():
         ["smooth", "{d}/bunny/reconstruction/bun_zipper_res2.ply", "-o", "{t}/smooth.ply"],
         ["compare", "{d}/bunny/reconstruction/bun_zipper_res3.ply", "{d}/bunny/reconstruction/bun_zipper_res2.ply"],
         ["info", "{d}/igea/igea.ply", "{d}/pcl_bunny/bun0.pcd", "{d}/dragon/dragon_vrip_res4.obj"],
+        ["render", "{d}/bunny/reconstruction/bun_zipper_res2.ply", "-o", "{t}/bunny.png"],
+        ["demo", "--out", "{t}/demo"],
+        ["report", "--quick", "--no-open3d", "--data", "{d}", "--out", "{t}/report", "bunny-scan", "terrain"],
     ],
-    ids=lambda argv: argv[0] + ":" + argv[1].rsplit("/", 1)[-1],
+    ids=lambda argv: argv[0] + ":" + argv[-1].rsplit("/", 1)[-1],
 )
 def test_first_calls_on_real_scans_compile_nothing(precompiled, shared_data, tmp_path, argv):
     argv = [a.format(d=shared_data, t=tmp_path) for a in argv]
-    out = _scanmesh(*argv, env={"SCANMESH_JIT_LOG": "1"})
+    out = _scanmesh(*argv, env={**precompiled, "SCANMESH_JIT_LOG": "1"})
     assert out.returncode == 0, out.stderr
     assert out.stderr.strip().splitlines()[-1] == f"scanmesh {argv[0]}: compiled nothing"

@@ -2,17 +2,24 @@
 
 from __future__ import annotations
 
+import io
+import sys
 import time
 
 from scanmesh.progress import Progress
 
 
-def test_a_silent_stage_keeps_ticking(monkeypatch, capsys):
+def test_a_silent_stage_keeps_ticking(monkeypatch):
     monkeypatch.setattr(Progress, "enabled_default", True)
+    stream = io.StringIO()
+    monkeypatch.setattr(sys, "stderr", stream)
+    line = "\r\x1b[Kcompiling: "
     with Progress("compiling"):
-        time.sleep(1.3)
-    err = capsys.readouterr().err
-    assert err.count("\r\x1b[Kcompiling: ") >= 3  # the first line and at least two ticks
+        deadline = time.monotonic() + 60  # waits for the ticks, however loaded the machine
+        while stream.getvalue().count(line) < 3 and time.monotonic() < deadline:
+            time.sleep(0.05)
+    err = stream.getvalue()
+    assert err.count(line) >= 3  # the first line and at least two ticks
     assert err.endswith("\r\x1b[K")  # the line is cleared at the end
 
 

@@ -13,7 +13,7 @@ from collections.abc import Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass, field
 
-NOTICE = "compiling (first run only; later runs load the cache)"
+NOTICE = "compiling (first run only; later runs load the cache; 'scanmesh precompile' does every verb at once)"
 
 
 @dataclass

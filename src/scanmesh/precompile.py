@@ -18,6 +18,7 @@ import os
 import tempfile
 import time
 from concurrent.futures import ProcessPoolExecutor
+from concurrent.futures.process import BrokenProcessPool
 from multiprocessing import get_context
 from pathlib import Path
 
@@ -78,9 +79,9 @@ JOBS: dict[str, list[str]] = {
 # chain (31 s of compiling, one stage after the other), so the second process compiles
 # its last stages (repair, hole filling, on a mesh of its own) while the first writes the
 # inputs and starts it; kernels both need are compiled by whichever gets there first and
-# loaded by the other. CPU seconds measured on 2 vCPUs: inputs 5.4, surface 23.5 (its
-# last stages done by the other), align 4.9, mesh 2.7, formats 5.8; surface_back 16.7,
-# range 10.7, plane 16.8.
+# loaded by the other. CPU seconds measured on 2 vCPUs: inputs 4.9, surface 18.3 (its
+# last stages done by the other), align 4.3, mesh 2.2, formats 5.0 (34.7 in all);
+# surface_back 14.8, range 9.0, plane 11.9 (35.7).
 LANES: tuple[tuple[str, ...], ...] = (
     ("inputs", "surface", "align", "mesh", "formats"),
     ("surface_back", "range", "plane"),
@@ -212,11 +213,14 @@ def precompile(*, workers: int | None = None, progress=None) -> dict:
     with tempfile.TemporaryDirectory(prefix="scanmesh-precompile-") as tmp, \
             ProcessPoolExecutor(max_workers=workers, mp_context=get_context("spawn")) as pool:
         lanes = LANES if workers > 1 else (sum(LANES, ()),)
-        for done in pool.map(_run_lane, lanes, [tmp] * len(lanes)):
-            for name, (seconds, cpu, compiled, failure) in done.items():
-                jobs[name] = (seconds, cpu, compiled)
-                if failure is not None:
-                    failures[name] = failure
-            if progress is not None:
-                progress.advance(len(done))
+        try:
+            for done in pool.map(_run_lane, lanes, [tmp] * len(lanes)):
+                for name, (seconds, cpu, compiled, failure) in done.items():
+                    jobs[name] = (seconds, cpu, compiled)
+                    if failure is not None:
+                        failures[name] = failure
+                if progress is not None:
+                    progress.advance(len(done))
+        except BrokenProcessPool as exc:  # a process died (killed, out of memory): the pool stops the other
+            failures["processes"] = f"a compiling process died ({exc})"
     return {"seconds": time.perf_counter() - start, "workers": workers, "jobs": jobs, "failures": failures}
