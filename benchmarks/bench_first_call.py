@@ -93,6 +93,7 @@ def _one_run(root: Path, commit: str, cold: bool) -> dict:
                 said = [line for line in out.stderr.splitlines() if ": compiled " in line]  # SCANMESH_JIT_LOG
                 seconds["compiled"] = said[-1].split(": ", 1)[-1] if said else "not reported"
         seconds["same output"] = None if product is None else digests[0] == digests[1]
+        seconds["digest"] = digests[0]
         if cold:
             folder = root / f"cold-{name.split()[0]}"
             folder.mkdir()
@@ -127,24 +128,32 @@ def main(argv: list[str]) -> int:
             if args.save:
                 Path(args.save).write_text(json.dumps(rows, indent=1))
     print(f"\n{args.runs} runs each, {time.strftime('%Y-%m-%d')}, {os.cpu_count()} CPUs, load {load:.1f} at the start; medians")
+    first = next(iter(rows.values()))
     for commit, done in rows.items():
-        _table(commit, done, cold=not args.no_cold)
+        _table(commit, done, cold=not args.no_cold, reference=None if done is first else first)
     return 0
 
 
-def _table(commit: str, rows: list[dict], *, cold: bool) -> None:
+def _table(commit: str, rows: list[dict], *, cold: bool, reference: list[dict] | None) -> None:
+    """One commit's medians; with ``reference`` (the first commit's runs), whether each verb
+    wrote the same bytes as there."""
     med = lambda key, sub=None: float(np.median([r[key] if sub is None else r[key][sub] for r in rows]))  # noqa: E731
     print(f"\n{commit}: fresh clone, `./dev scanmesh demo`: {med('fresh clone'):.1f} s; venv and install "
           f"{med('stages', 'install'):.1f} s, precompile {med('stages', 'precompile'):.1f} s, demo {med('stages', 'demo'):.1f} s\n")
     cold_head = " | cold (empty cache)" if cold else ""
-    print(f"| verb | first call after install | warm | first / warm{cold_head} | first call compiled | same output |")
-    print("|---|---:|---:|---:|" + ("---:|" if cold else "") + "---|---|")
+    ref_head = " | as the first commit" if reference is not None else ""
+    print(f"| verb | first call after install | warm | first / warm{cold_head} | first call compiled | same output{ref_head} |")
+    print("|---|---:|---:|---:|" + ("---:|" if cold else "") + "---|---|" + ("---|" if reference is not None else ""))
     for name, *_ in VERBS:
         first, warm = med(name, "first"), med(name, "warm")
         cold_cell = f" | {med(name, 'cold'):.1f} s" if cold else ""
         same = [r[name]["same output"] for r in rows]
         same = "n/a" if same[0] is None else ("yes" if all(same) else "NO")
-        print(f"| {name} | {first:.2f} s | {warm:.2f} s | {first / warm:.2f}{cold_cell} | {rows[-1][name]['compiled']} | {same} |")
+        as_ref = ""
+        if reference is not None:
+            theirs = {r[name]["digest"] for r in reference} | {r[name]["digest"] for r in rows}
+            as_ref = " | n/a" if same == "n/a" else (" | yes" if len(theirs) == 1 else " | NO")
+        print(f"| {name} | {first:.2f} s | {warm:.2f} s | {first / warm:.2f}{cold_cell} | {rows[-1][name]['compiled']} | {same}{as_ref} |")
 
 if __name__ == "__main__":
     sys.exit(main(sys.argv[1:]))
