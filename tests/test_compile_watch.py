@@ -1,8 +1,5 @@
 """The CLI notices numba compiling: a notice on terminals, a count for benchmarks and tests."""
 
-import io
-import sys
-
 import numpy as np
 from numba import njit
 
@@ -23,37 +20,31 @@ def _fresh_kernels():
     return double, total
 
 
-def test_notice_once_and_every_specialisation_counted(monkeypatch):
+def test_notice_once_and_every_specialisation_counted(capsys):
     _, total = _fresh_kernels()
-    err = io.StringIO()
-    monkeypatch.setattr(sys, "stderr", err)
     with watch(announce=True) as log:
         total(np.ones(3))
         total(np.ones(3, dtype=np.int64))
-    assert err.getvalue().count(NOTICE) == 1
+    assert capsys.readouterr().err.count(NOTICE) == 1
     ours = [name for name in log.names if name.startswith(__name__)]  # numba's own overloads come too
     assert len(ours) == 4 and len(set(ours)) == 2  # two kernels, two dtypes each
     assert log.summary() == f"compiled {len(log.names)} specialisations of {len(set(log.names))} kernels"
 
 
-def test_warm_calls_compile_nothing_and_say_nothing(monkeypatch):
+def test_warm_calls_compile_nothing_and_say_nothing(capsys):
     _, total = _fresh_kernels()
     total(np.ones(3))
-    err = io.StringIO()
-    monkeypatch.setattr(sys, "stderr", err)
     with watch(announce=True) as log:
         total(np.ones(3))
-    assert log.names == [] and log.summary() == "compiled nothing" and err.getvalue() == ""
+    assert log.names == [] and log.summary() == "compiled nothing" and capsys.readouterr().err == ""
 
 
-def test_no_notice_unless_asked_and_nothing_recorded_after_the_block(monkeypatch):
+def test_no_notice_unless_asked_and_nothing_recorded_after_the_block(capsys):
     double, total = _fresh_kernels()
-    err = io.StringIO()
-    monkeypatch.setattr(sys, "stderr", err)
     with watch(announce=False) as log:
         double(np.ones(2))
     total(np.ones(2))  # compiled after the block: not recorded
-    assert err.getvalue() == "" and [n for n in log.names if n.startswith(__name__)] == [f"{__name__}.{double.py_func.__qualname__}"]
+    assert capsys.readouterr().err == "" and [n for n in log.names if n.startswith(__name__)] == [f"{__name__}.{double.py_func.__qualname__}"]
 
 
 def test_cli_reports_what_it_compiled_when_asked(tmp_path, capsys, monkeypatch):
