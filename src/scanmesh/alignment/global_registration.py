@@ -27,6 +27,7 @@ import numpy as np
 from numba import njit
 from scipy.spatial import cKDTree
 
+from ..distinct import distinct_points
 from ..geometry import PointCloud
 from ..normals import estimate_normals
 from .features import fpfh, orient_towards
@@ -169,7 +170,7 @@ def register_global(
         viewpoints = getattr(source, "viewpoint", None), getattr(target, "viewpoint", None)
         pending = pool.submit(_source_side, src, viewpoints[0], voxel_size, source_descriptors, tgt, refine, threshold)
         tgt_d = _descriptors(tgt, viewpoints[1], voxel_size) if target_descriptors is None else target_descriptors
-        src_d, fine_tree, threshold = pending.result()
+        src_d, src, fine_tree, threshold = pending.result()
     src_ds, src_n, tgt_ds, tgt_n = src_d.points, src_d.normals, tgt_d.points, tgt_d.normals
     corr_s, corr_t = _match(src_d, tgt_d)
     T = np.eye(4)
@@ -232,15 +233,16 @@ def register_global(
 
 
 def _source_side(src, viewpoint, voxel_size, descriptors, tgt, refine, threshold):
-    """(the source's descriptors, unless given; the target's :func:`point_tree` for the last
-    refinement stage and that stage's threshold, default from the target's spacing; None
-    and the given threshold without refinement)."""
+    """(the source's descriptors, unless given; its distinct points, from which the last
+    refinement stage samples; the target's :func:`point_tree` for that stage and its
+    threshold, default from the target's spacing; None and the given threshold without
+    refinement)."""
     if descriptors is None:
         descriptors = _descriptors(src, viewpoint, voxel_size)
     if refine is None:
-        return descriptors, None, threshold
+        return descriptors, src, None, threshold
     tree = point_tree(tgt)
-    return descriptors, tree, default_threshold(tgt, tree) if threshold is None else threshold
+    return descriptors, distinct_points(src)[0], tree, default_threshold(tgt, tree) if threshold is None else threshold
 
 
 def _check_voxel_size(voxel_size) -> float:

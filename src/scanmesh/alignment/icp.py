@@ -21,6 +21,7 @@ from scipy.spatial import cKDTree
 from scipy.spatial.transform import Rotation
 
 from .. import row_threads
+from ..distinct import distinct_points, nearest_distinct_distances
 from ..errors import DegenerateInputError
 from ..geometry import Mesh, PointCloud, check_finite, real_points
 from ..normals import pca_normals
@@ -105,6 +106,8 @@ def align(
     matched source point more than ``tolerance`` x that level's threshold.
     ``target_tree``: a :func:`point_tree` of exactly the target's points, used instead of
     building one (the result is the same); ValueError when it holds other points.
+    A target that repeats points (a file storing every point twice) is used with each
+    distinct point once: spacing, normals and matches come from the distinct points.
     ``fitness`` and ``inlier_rmse`` are those of the finest level's points at the
     final pose. ``degenerate`` is set when the point-to-plane system at the final pose
     has an eigenvalue below :data:`DEGENERACY_RATIO` x its largest (after scaling the
@@ -128,8 +131,7 @@ def align(
     full_tree = target_tree
     if full_tree is not None and not (isinstance(full_tree, cKDTree) and np.array_equal(full_tree.data, tgt)):
         raise ValueError("target_tree must be a cKDTree on exactly the target's points")
-    if full_tree is None and (threshold is None or sizes == "auto" or 0.0 in sizes):
-        full_tree = point_tree(tgt)
+    tgt, tgt_normals, full_tree = distinct_target(tgt, tgt_normals, full_tree)
     if threshold is None or sizes == "auto":
         spacing = point_spacing(tgt, full_tree)
     diagonal = box_diagonal(tgt)
@@ -260,14 +262,37 @@ def initial_transform(init) -> np.ndarray:
 
 
 def point_spacing(points: np.ndarray, tree: cKDTree) -> float:
-    """Median nearest-neighbour distance of ``points`` (over a fixed sample of at most 2000)."""
-    n = len(points)
-    sample = points if n <= _SPACING_SAMPLE else points[np.random.default_rng(0).choice(n, _SPACING_SAMPLE, replace=False)]
-    d, _ = tree.query(sample, k=2, workers=query_workers(len(sample)))
-    spacing = float(np.median(d[:, 1]))
-    if not spacing > 0:
-        raise DegenerateInputError("the target's points coincide (zero spacing); cannot default the threshold", hint="pass threshold=")
+    """Median distance from a point of ``points (n, 3)`` to its nearest *distinct* neighbour
+    (over a fixed sample of at most 2000; ``tree``: a cKDTree on ``points``), so that a cloud
+    storing every point twice has the spacing of its distinct points."""
+    d = nearest_distinct_distances(tree, _spacing_sample(points), workers=query_workers(_SPACING_SAMPLE))
+    spacing = float(np.median(d))
+    if not (spacing > 0 and math.isfinite(spacing)):
+        raise DegenerateInputError("the target's points all coincide; cannot default the threshold", hint="pass threshold=")
     return spacing
+
+
+def distinct_target(points: np.ndarray, normals: np.ndarray | None, tree: cKDTree | None):
+    """``(points, normals, tree)`` of a target with its repeated points left out (first
+    occurrences kept, their normals with them, the tree rebuilt on them); the inputs, with
+    a :func:`point_tree` built when ``tree`` is None, when the fixed spacing sample shows no
+    repeated point. A target that stores every point twice would otherwise give each
+    normal half its neighbours and count every match twice."""
+    if tree is None:
+        tree = point_tree(points)
+    d, _ = tree.query(_spacing_sample(points), k=2, workers=query_workers(_SPACING_SAMPLE))
+    if d[:, 1].min() > 0:
+        return points, normals, tree
+    unique, first = distinct_points(points)
+    if first is None:
+        return points, normals, tree
+    return unique, None if normals is None else normals[first], point_tree(unique)
+
+
+def _spacing_sample(points: np.ndarray) -> np.ndarray:
+    """A fixed sample of at most :data:`_SPACING_SAMPLE` rows of ``points``."""
+    n = len(points)
+    return points if n <= _SPACING_SAMPLE else points[np.random.default_rng(0).choice(n, _SPACING_SAMPLE, replace=False)]
 
 
 def _voxel_sizes(voxel_sizes):
@@ -296,7 +321,7 @@ class _Level:
             tgt_normals = None
         else:
             self.source, self.target = src, tgt
-            self.tree = full_tree if full_tree is not None else point_tree(tgt)
+            self.tree = full_tree
         self._normals = tgt_normals
         self._known = None if tgt_normals is None else np.ones(len(self.target), dtype=bool)
 

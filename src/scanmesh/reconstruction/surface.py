@@ -23,7 +23,7 @@ from numba import njit
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
 
-from scanmesh import graph_kernels
+from scanmesh.distinct import first_occurrences
 from scanmesh.errors import DegenerateInputError, InvalidDataError
 from scanmesh.geometry import Mesh, PointCloud, check_finite, index_dtype, real_points
 from scanmesh.grid_neighbours import PointIndex
@@ -137,7 +137,7 @@ def reconstruct_surface(
     if not 0 <= min_component_share < 1:
         raise ValueError(f"min_component_share must be in [0, 1), got {min_component_share}")
     n_all = len(pts)
-    first, inverse = _first_occurrences(pts)
+    first, inverse = first_occurrences(pts)
     if len(first) < _MIN_POINTS:
         raise DegenerateInputError(f"reconstruct_surface needs at least {_MIN_POINTS} distinct points, got {len(first)}")
     upts = np.ascontiguousarray(pts[first])
@@ -410,12 +410,3 @@ def _sign_conflicts(normals, nbr):
             if d < -0.9:
                 count += 1
     return count
-
-
-def _first_occurrences(pts: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Indices of the first occurrence of each distinct point (ascending) and, for every
-    point, the position of its first occurrence in that list."""
-    rep = graph_kernels.first_occurrences(pts, np.argsort(pts[:, 0]))
-    is_first = rep == np.arange(len(pts))
-    rank = np.cumsum(is_first) - 1
-    return np.flatnonzero(is_first), rank[rep]
