@@ -8,6 +8,8 @@ import math
 
 import numpy as np
 import pytest
+from scipy.spatial import cKDTree
+from scipy.spatial.transform import Rotation
 from test_icp import pose_error, random_rotation
 
 from scanmesh import synthetic
@@ -204,10 +206,31 @@ def test_orient_towards_faces_the_sensor():
     normals = rng.normal(size=(100, 3))
     normals /= np.linalg.norm(normals, axis=1, keepdims=True)
     pose = rigid(np.eye(3), [0.0, 0.0, 10.0])
-    out = orient_towards(pts, normals, pose)
+    out = orient_towards(pts, normals, pose, np.zeros((100, 1), np.int64))
     assert (np.einsum("ij,ij->i", out, pose[:3, 3] - pts) >= 0).all()
-    assert (orient_towards(pts, normals, None)[:, 2] >= 0).all()
     np.testing.assert_array_equal(np.abs(out), np.abs(normals))
+
+
+def _cap(rng, n=600):
+    """A noise-free spherical cap (unit sphere, 60 degrees from +z) and its outward normals."""
+    z = rng.uniform(0.5, 1.0, n)
+    phi = rng.uniform(0, 2 * np.pi, n)
+    r = np.sqrt(1 - z * z)
+    pts = np.stack([r * np.cos(phi), r * np.sin(phi), z], axis=1)
+    return pts, pts.copy()
+
+
+def test_orient_towards_without_a_sensor_moves_with_the_points():
+    # regression: with no viewpoint the normals used to face +z, so a view turned upside
+    # down got the opposite signs and its FPFH descriptors matched nothing
+    rng = np.random.default_rng(7)
+    pts, outward = _cap(rng)
+    flipped = np.where(rng.random(len(pts))[:, None] < 0.5, -outward, outward)
+    for R in (np.eye(3), Rotation.from_euler("x", 180, degrees=True).as_matrix(), Rotation.random(random_state=3).as_matrix()):
+        moved = pts @ R.T
+        _, nbr = cKDTree(moved).query(moved, k=16)
+        out = orient_towards(moved, flipped @ R.T, None, np.ascontiguousarray(nbr, dtype=np.int64))
+        np.testing.assert_allclose(out, outward @ R.T, atol=1e-12)
 
 
 # --- real data ---------------------------------------------------------------------------

@@ -29,7 +29,7 @@ from scipy.spatial import cKDTree
 
 from ..distinct import distinct_points
 from ..geometry import PointCloud
-from ..normals import estimate_normals
+from ..normals import pca_normals
 from .features import fpfh, orient_towards
 from .icp import (
     METHODS,
@@ -39,6 +39,7 @@ from .icp import (
     evaluate,
     kabsch_kernel,
     point_tree,
+    pose_change,
     query_workers,
 )
 from .result import Alignment
@@ -72,6 +73,16 @@ REFINE_SAMPLE = 3000
 #: both costs twice the iterations of the last stage for no closer poses (measured).
 COARSE_TOLERANCE = 1e-2
 REFINE_TOLERANCE = 4e-3
+#: The last stage's goal: its ``uncertainty`` (the RMS displacement its matches' noise
+#: predicts) at most this share of the target's bounding-box diagonal; a sample that
+#: misses it is enlarged once by the factor the noise asks for, times SAMPLE_MARGIN.
+PRECISION = 1e-4
+SAMPLE_MARGIN = 1.25
+#: Noisy points (the last stage misses PRECISION) are projected onto the least-squares plane
+#: of this many nearest points before the stage is re-run. Measured on partial views of the
+#: bunny and the dragon with noise of 0.5 spacing per axis: 8 nearest points halve the
+#: median error (dragon 0.136 -> 0.073 degrees); 16 and 32 gain less (curvature).
+DENOISE_NEIGHBOURS = 8
 
 
 @dataclass(frozen=True, eq=False)
@@ -94,7 +105,8 @@ class Descriptors:
 def describe(cloud, voxel_size: float) -> Descriptors:
     """The :class:`Descriptors` of ``cloud`` (PointCloud, Mesh or ``(n, 3)`` array) at
     ``voxel_size`` (its units), exactly as :func:`register_global` computes them: voxel
-    down-sampling, k=16 PCA normals turned towards the cloud's ``viewpoint`` (else +z),
+    down-sampling, k=16 PCA normals turned towards the cloud's ``viewpoint`` (else made
+    consistent along the neighbour graph and turned outward, :func:`.features.orient_towards`),
     FPFH with a radius of :data:`FEATURE_RADIUS` voxels."""
     points, _ = cloud_arrays(cloud, "cloud", caller="describe")
     return _descriptors(points, getattr(cloud, "viewpoint", None), _check_voxel_size(voxel_size))
@@ -127,8 +139,8 @@ def register_global(
     ``source``, ``target``: PointCloud, Mesh or ``(n, 3)`` arrays, same units. Both are
     voxel down-sampled at ``voxel_size`` (default :data:`VOXEL_FRACTION` x the target's
     bounding-box diagonal); normals (k=16 PCA) are turned towards the cloud's
-    ``viewpoint`` when it has one, else towards +z (a scanner looking along -z, as in
-    Stanford scans); FPFH descriptors use a radius of :data:`FEATURE_RADIUS` voxels.
+    ``viewpoint`` when it has one, else made consistent along their neighbour graph and
+    turned outward (a rule that moves with the points); FPFH descriptors use a radius of :data:`FEATURE_RADIUS` voxels.
     RANSAC (``seed`` fixes the draws, so the result is deterministic) stops after
     ``max_ransac_iterations`` draws or once ``confidence`` is reached for the best
     inlier ratio so far; inliers lie within :data:`INLIER_DISTANCE` voxels, their
@@ -208,6 +220,18 @@ def register_global(
             tolerance=REFINE_TOLERANCE, target_tree=fine_tree,
         )
         n_iter += result.n_iter
+        goal = PRECISION * box_diagonal(tgt)
+        if result.uncertainty > goal and len(sample) < len(src):
+            # noisy points: the last stage again on a sample as large as the noise asks for (the
+            # uncertainty falls as 1 / sqrt(size)), both sides projected onto their local planes
+            sample = _sample(len(src), math.ceil(len(sample) * SAMPLE_MARGIN * (result.uncertainty / goal) ** 2), seed)
+            smooth_src, _ = _plane_projections(src, sample)
+            smooth_tgt, smooth_normals = _plane_projections(tgt, None)
+            result = align(
+                smooth_src, PointCloud(smooth_tgt, normals=smooth_normals), init=result.transform, method=refine,
+                threshold=threshold, max_iterations=30, tolerance=REFINE_TOLERANCE,
+            )
+            n_iter += result.n_iter
         T, converged = result.transform, result.converged
         fitness, rmse = result.fitness, result.inlier_rmse
         threshold = result.threshold
@@ -215,6 +239,7 @@ def register_global(
         threshold = COARSE_THRESHOLD * voxel_size if threshold is None else threshold
         fitness, rmse = evaluate(src_ds, tgt_ds, T, threshold)
     degenerate, reason = (result.degenerate, result.degenerate_reason) if result is not None else (False, "")
+    moved = pose_change(np.eye(4), T, src)
     failed = fitness < min_fitness
     if failed:
         degenerate, reason = True, f"global registration failed: fitness {fitness:.3f} below min_fitness {min_fitness}"
@@ -229,6 +254,9 @@ def register_global(
         threshold=threshold,
         method=method,
         seconds=time.perf_counter() - start,
+        moved_degrees=moved[0],
+        moved_distance=moved[1],
+        uncertainty=float("nan") if result is None else result.uncertainty,
     )
 
 
@@ -245,6 +273,18 @@ def _source_side(src, viewpoint, voxel_size, descriptors, tgt, refine, threshold
     return descriptors, distinct_points(src)[0], tree, default_threshold(tgt, tree) if threshold is None else threshold
 
 
+def _plane_projections(points: np.ndarray, rows: np.ndarray | None) -> tuple[np.ndarray, np.ndarray]:
+    """``(projected (m, 3), normals (m, 3))``: the points ``points[rows]`` (all when None), each
+    projected onto the least-squares plane of its :data:`DENOISE_NEIGHBOURS` nearest points
+    of ``points``, and that plane's unit normal."""
+    queries = points if rows is None else points[rows]
+    _, nbr = point_tree(points).query(queries, k=min(DENOISE_NEIGHBOURS, len(points)), workers=query_workers(len(queries)))
+    nbr = np.ascontiguousarray(nbr, dtype=np.int64)
+    normals = pca_normals(points, nbr)
+    offset = np.einsum("ij,ij->i", queries - points[nbr].mean(axis=1), normals)
+    return queries - offset[:, None] * normals, normals
+
+
 def _check_voxel_size(voxel_size) -> float:
     voxel_size = float(voxel_size)
     if not (voxel_size > 0 and math.isfinite(voxel_size)):
@@ -258,7 +298,9 @@ def _describe(points, viewpoint, voxel_size):
     if len(ds) < 3:
         return ds, np.zeros_like(ds), np.zeros((len(ds), 33))
     tree = point_tree(ds)
-    normals = orient_towards(ds, estimate_normals(ds, k=16, tree=tree, workers=query_workers(len(ds))), viewpoint)
+    _, nbr = tree.query(ds, k=min(16, len(ds)), workers=query_workers(len(ds)))
+    nbr = np.ascontiguousarray(nbr, dtype=np.int64)
+    normals = orient_towards(ds, pca_normals(ds, nbr), viewpoint, nbr)
     return ds, normals, fpfh(ds, normals, radius=FEATURE_RADIUS * voxel_size, tree=tree)
 
 

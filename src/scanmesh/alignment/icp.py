@@ -50,6 +50,12 @@ LEVEL_THRESHOLD = 4.0
 #: diverge from far poses (measured: success from 10-20 degrees 80% -> 95% on Blob scans).
 COARSE_POINT_WEIGHT = 0.1
 
+#: :func:`align`'s verification warns when global registration's pose lies more than this
+#: many degrees (or the threshold) from ICP's and brings at least :data:`BASIN_MARGIN`
+#: more of the source within the threshold.
+BASIN_DEGREES = 1.0
+BASIN_MARGIN = 0.05
+
 _SPACING_SAMPLE = 2000
 #: Queries of fewer points run on one thread: scipy starts its worker threads on every
 #: call, which costs more than it saves below about this size (measured on bunny ICP).
@@ -80,6 +86,7 @@ def align(
     voxel_sizes=None,
     tolerance: float = 1e-3,
     target_tree: cKDTree | None = None,
+    verify: bool | None = None,
 ) -> Alignment:
     """Refine the rigid pose of ``source`` onto ``target`` by ICP; returns an :class:`Alignment`.
 
@@ -87,7 +94,11 @@ def align(
     Target normals are taken from the PointCloud/Mesh when present at full resolution,
     else estimated (:func:`scanmesh.normals.estimate_normals`, k=16; their sign does not
     matter); only point-to-plane uses them in the loop.
-    ``init``: ``(4, 4)`` initial rigid source->target transform (identity when None).
+    ``init``: ``(4, 4)`` initial rigid source->target transform (identity when None), or
+    ``"global"``: start from :func:`~scanmesh.alignment.register_global`'s pose, for scans
+    with no pose at all. ICP is a local method: from the identity it finds the pose only
+    when the scans are already nearly aligned (measured on noisy synthetic scans: 90% of
+    starts 15 degrees off, 30% of those 45 degrees off).
     ``method``: ``"point_to_plane"`` (linearized Chen–Medioni, 6x6 normal equations) or
     ``"point_to_point"`` (closed-form Kabsch/Umeyama step, no scale).
     ``threshold``: correspondence rejection distance at the finest level, in the points'
@@ -108,8 +119,13 @@ def align(
     building one (the result is the same); ValueError when it holds other points.
     A target that repeats points (a file storing every point twice) is used with each
     distinct point once: spacing, normals and matches come from the distinct points.
+    ``verify``: also run :func:`~scanmesh.alignment.register_global` and set ``warning``
+    when its pose differs from ICP's by more than :data:`BASIN_DEGREES` degrees or the
+    threshold and brings at least :data:`BASIN_MARGIN` more of the source within the
+    threshold; None (default): verify exactly when ``init`` is None (the identity start).
     ``fitness`` and ``inlier_rmse`` are those of the finest level's points at the
-    final pose. ``degenerate`` is set when the point-to-plane system at the final pose
+    final pose; ``moved_degrees`` / ``moved_distance`` say how far that is from the start,
+    ``uncertainty`` how precisely the final matches fix it (:class:`Alignment`). ``degenerate`` is set when the point-to-plane system at the final pose
     has an eigenvalue below :data:`DEGENERACY_RATIO` x its largest (after scaling the
     rotation part by the size of the overlap): fewer than six constrained directions.
     Raises :class:`~scanmesh.errors.DegenerateInputError` for fewer than 3 points in
@@ -126,7 +142,16 @@ def align(
         raise ValueError(f"tolerance must be positive, got {tolerance}")
     src, _ = cloud_arrays(source, "source", caller="align")
     tgt, tgt_normals = cloud_arrays(target, "target", caller="align")
+    if verify is None:
+        verify = init is None
+    if isinstance(init, str):
+        if init != "global":
+            raise ValueError(f"init must be a 4x4 transform, None or 'global', got {init!r}")
+        from .global_registration import register_global
+
+        init = register_global(source, target).transform
     T = initial_transform(init)
+    start_pose = T.copy()
     sizes = _voxel_sizes(voxel_sizes)
     full_tree = target_tree
     if full_tree is not None and not (isinstance(full_tree, cKDTree) and np.array_equal(full_tree.data, tgt)):
@@ -155,6 +180,8 @@ def align(
     if not converged:
         fitness, rmse, system = _evaluate_level(level, T, trim)
     degenerate, reason = _degeneracy(system, level, T, trim)
+    moved_degrees, moved_distance = pose_change(start_pose, T, src)
+    warning = _basin_warning(source, target, level, T, fitness) if verify else ""
     return Alignment(
         transform=T,
         fitness=fitness,
@@ -166,7 +193,63 @@ def align(
         threshold=level.threshold,
         method=method,
         seconds=time.perf_counter() - start,
+        moved_degrees=moved_degrees,
+        moved_distance=moved_distance,
+        uncertainty=_uncertainty(level, T, trim) if method == "point_to_plane" else float("nan"),
+        warning=warning,
     )
+
+
+def pose_change(before: np.ndarray, after: np.ndarray, points: np.ndarray) -> tuple[float, float]:
+    """``(degrees, distance)`` between two poses of ``points (n, 3)``: the rotation angle of
+    ``after @ inverse(before)`` and how far the points' centroid moves between them."""
+    c = points.mean(axis=0)
+    R = after[:3, :3] @ before[:3, :3].T
+    angle = math.degrees(math.atan2(np.linalg.norm([R[2, 1] - R[1, 2], R[0, 2] - R[2, 0], R[1, 0] - R[0, 1]]), np.trace(R) - 1.0))
+    return angle, float(np.linalg.norm((after[:3, :3] - before[:3, :3]) @ c + after[:3, 3] - before[:3, 3]))
+
+
+def _uncertainty(level: _Level, T: np.ndarray, trim: float) -> float:
+    """RMS displacement of the matched source points that the residual noise of the final
+    trimmed point-to-plane matches predicts: ``sigma * sqrt(trace(H^-1))`` of the normalized
+    system (rotation in units of the matches' RMS radius), over its constrained directions."""
+    p, j, _, _ = _matches(level, T, trim)
+    if len(p) <= 6:
+        return float("nan")
+    q, n = level.target[j], level.normals_at(j)
+    residual = np.einsum("ij,ij->i", q - p, n)
+    sigma2 = float(residual @ residual) / (len(p) - 6)
+    vals = np.linalg.eigvalsh(_plane_system(p, q, n)[0][0])
+    vals = vals[vals > DEGENERACY_RATIO * vals[-1]]
+    return math.sqrt(sigma2 * float(np.sum(1.0 / vals)))
+
+
+def _basin_warning(source, target, level: _Level, T: np.ndarray, fitness: float) -> str:
+    """The ``warning`` of :func:`align`'s verification ("" when global registration agrees,
+    fails, or fits no better)."""
+    from .global_registration import register_global
+
+    found = register_global(source, target)
+    if found.degenerate:
+        return ""
+    G = found.transform
+    degrees, distance = pose_change(T, G, level.source)
+    if degrees <= BASIN_DEGREES and distance <= level.threshold:
+        return ""
+    other, _ = _fitness(level, G)
+    ours, _ = _fitness(level, T)
+    if other < ours + BASIN_MARGIN:
+        return ""
+    return (
+        f"ICP from the start settled {degrees:.1f} degrees / {distance:.3g} from the pose global registration finds, "
+        f"which fits better (fitness {other:.2f} against {ours:.2f}): the start was not near the answer; "
+        "pass init='global' or use register_global"
+    )
+
+
+def _fitness(level: _Level, T: np.ndarray) -> tuple[float, float]:
+    """(fitness, rmse) of the level's source under ``T`` at its threshold (no trimming)."""
+    return _matches(level, T, 1.0)[2:]
 
 
 def default_threshold(target: np.ndarray, tree: cKDTree) -> float:

@@ -27,6 +27,16 @@ class Alignment:
     - ``threshold``: the correspondence distance used at the finest level, points' units.
     - ``method``: ``"point_to_plane"``, ``"point_to_point"`` or ``"fpfh_ransac+<icp method>"``.
     - ``seconds``: wall time of the call.
+    - ``moved_degrees`` / ``moved_distance``: how far the result lies from the start
+      (``init``; identity for global registration): the rotation angle of
+      ``transform @ inverse(init)`` and how far the source's centroid moved (points' units).
+    - ``uncertainty``: the RMS displacement of the source points that the noise of the
+      final point-to-plane matches alone predicts (their residual's standard deviation
+      through the inverse of the 6x6 system; points' units, NaN for point-to-point): how
+      precisely the data fix the pose, not whether it is the right one.
+    - ``warning``: one line when the result is evidently not the pose sought — ICP from
+      the identity settled where global registration finds a clearly better fit (the start
+      was not in ICP's basin); "" otherwise.
     """
 
     transform: np.ndarray
@@ -39,6 +49,10 @@ class Alignment:
     threshold: float = float("nan")
     method: str = "point_to_plane"
     seconds: float = 0.0
+    moved_degrees: float = 0.0
+    moved_distance: float = 0.0
+    uncertainty: float = float("nan")
+    warning: str = ""
 
     def __post_init__(self) -> None:
         T = np.array(self.transform, dtype=np.float64)
@@ -46,7 +60,7 @@ class Alignment:
             raise ValueError(f"transform must be 4x4, got shape {T.shape}")
         T.flags.writeable = False
         object.__setattr__(self, "transform", T)
-        for name in ("fitness", "inlier_rmse", "threshold", "seconds"):
+        for name in ("fitness", "inlier_rmse", "threshold", "seconds", "moved_degrees", "moved_distance", "uncertainty"):
             object.__setattr__(self, name, float(getattr(self, name)))
         object.__setattr__(self, "n_iter", int(self.n_iter))
         object.__setattr__(self, "converged", bool(self.converged))
@@ -75,12 +89,18 @@ class Alignment:
             "threshold": self.threshold,
             "method": self.method,
             "seconds": self.seconds,
+            "moved_degrees": self.moved_degrees,
+            "moved_distance": self.moved_distance,
+            "uncertainty": self.uncertainty,
+            "warning": self.warning,
         }
 
     def summary_line(self) -> str:
-        """One line: method, fitness, RMSE, iterations, and the degeneracy warning if any."""
+        """One line: method, fitness, RMSE, iterations, how far it moved, and the warnings if any."""
         text = (
             f"{self.method}: fitness {self.fitness:.3f}, rmse {self.inlier_rmse:.3g}, "
-            f"{self.n_iter} iterations{'' if self.converged else ' (not converged)'}"
+            f"{self.n_iter} iterations{'' if self.converged else ' (not converged)'}, "
+            f"moved {self.moved_degrees:.3g} deg / {self.moved_distance:.3g}"
         )
-        return text + (f"; WARNING: {self.degenerate_reason}" if self.degenerate else "")
+        text += f"; WARNING: {self.degenerate_reason}" if self.degenerate else ""
+        return text + (f"; WARNING: {self.warning}" if self.warning else "")
