@@ -21,13 +21,12 @@ from __future__ import annotations
 import math
 import time
 from concurrent.futures import ThreadPoolExecutor
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 from numba import njit
 from scipy.spatial import cKDTree
 
-from ..distinct import distinct_points
 from ..geometry import PointCloud
 from ..normals import pca_normals
 from .features import fpfh, orient_towards
@@ -36,6 +35,7 @@ from .icp import (
     align,
     cloud_arrays,
     default_threshold,
+    distinct_target,
     evaluate,
     kabsch_kernel,
     point_tree,
@@ -43,6 +43,7 @@ from .icp import (
     query_workers,
 )
 from .result import Alignment
+from .two_way import refine_two_way
 from .voxel import box_diagonal, voxel_down_sample
 
 #: Default voxel size as a fraction of the target's bounding-box diagonal.
@@ -62,10 +63,11 @@ _COS_AGREEMENT = math.cos(math.radians(NORMAL_AGREEMENT))
 MATCH_EPS = 1.0
 #: Below this many mutual matches, all source-to-target nearest matches are used.
 MIN_MUTUAL = 30
-#: Source points used by the final refinement against the full target (a fixed-seed sample).
-#: 2000 saves ~10% of bun045 -> bun000 but leaves 15 of the 23 bunny pairs within 0.1 deg /
-#: 0.1 mm of the ICP-from-conf floor instead of 21 (measured 2026-12-15).
-REFINE_SAMPLE = 3000
+#: Points of each cloud used by the final two-way refinement (a fixed-seed sample of each;
+#: point-to-point refinement, one way, uses twice as many source points). One way, 2000
+#: source points saved ~10% of bun045 -> bun000 but left 15 of the 23 bunny pairs within
+#: 0.1 deg / 0.1 mm of the ICP-from-conf floor instead of 21 with 3000 (measured 2026-12-15).
+REFINE_SAMPLE = 1500
 #: ICP ``tolerance`` of the refinement on the down-sampled sets (it only has to bring the
 #: pose within reach of the last stage: 1% of its threshold, 0.1 mm on the bunny) and of the
 #: last stage (0.4% of its threshold: 20 um on the bunny, a fifth of the 0.1 mm to which
@@ -147,10 +149,13 @@ def register_global(
     normals within :data:`NORMAL_AGREEMENT` degrees.
     ``refine``: the ICP method for the refinement (None: RANSAC's pose re-fitted to its
     inliers only). Refinement runs on the down-sampled sets (threshold
-    :data:`COARSE_THRESHOLD` voxels, ICP tolerance :data:`COARSE_TOLERANCE`), then a fixed
-    sample of :data:`REFINE_SAMPLE` source points against the full target with ``threshold``
-    (default: :func:`align`'s, from the target's spacing), tolerance :data:`REFINE_TOLERANCE`.
-    ``fitness``/``inlier_rmse`` are those of the last stage.
+    :data:`COARSE_THRESHOLD` voxels, ICP tolerance :data:`COARSE_TOLERANCE`), then against the
+    full clouds with ``threshold`` (default: :func:`align`'s, from the spacing of whichever
+    cloud gives the smaller), tolerance :data:`REFINE_TOLERANCE`: point-to-plane two ways
+    (:func:`.two_way.refine_two_way`, :data:`REFINE_SAMPLE` points of each cloud, so that
+    registering B onto A gives the inverse of A onto B), enlarged and denoised once when
+    its ``uncertainty`` misses :data:`PRECISION` x the target's diagonal; point-to-point
+    one way. ``fitness``/``inlier_rmse`` are those of the last stage.
     When the fitness is below ``min_fitness`` the result has ``degenerate=True`` and a
     ``degenerate_reason`` saying the registration failed (no exception is raised).
     ``source_descriptors``, ``target_descriptors``: :func:`describe` of ``source`` /
@@ -180,9 +185,9 @@ def register_global(
         # the target's descriptors, and their kernels release the GIL: they are made on a
         # second thread (a second core, when one is free)
         viewpoints = getattr(source, "viewpoint", None), getattr(target, "viewpoint", None)
-        pending = pool.submit(_source_side, src, viewpoints[0], voxel_size, source_descriptors, tgt, refine, threshold)
+        pending = pool.submit(_source_side, src, viewpoints[0], voxel_size, source_descriptors, tgt, tgt_normals, refine, threshold)
         tgt_d = _descriptors(tgt, viewpoints[1], voxel_size) if target_descriptors is None else target_descriptors
-        src_d, src, fine_tree, threshold = pending.result()
+        src_d, src, src_tree, tgt, tgt_normals, fine_tree, threshold = pending.result()
     src_ds, src_n, tgt_ds, tgt_n = src_d.points, src_d.normals, tgt_d.points, tgt_d.normals
     corr_s, corr_t = _match(src_d, tgt_d)
     T = np.eye(4)
@@ -213,25 +218,16 @@ def register_global(
             src_ds, coarse_target, init=T, method=refine, threshold=COARSE_THRESHOLD * voxel_size, max_iterations=30, tolerance=COARSE_TOLERANCE
         )
         n_iter += result.n_iter
-        sample = _sample(len(src), REFINE_SAMPLE, seed)
-        fine_target = tgt if tgt_normals is None else PointCloud(tgt, normals=tgt_normals)
-        result = align(
-            src[sample], fine_target, init=result.transform, method=refine, threshold=threshold, max_iterations=30,
-            tolerance=REFINE_TOLERANCE, target_tree=fine_tree,
-        )
-        n_iter += result.n_iter
-        goal = PRECISION * box_diagonal(tgt)
-        if result.uncertainty > goal and len(sample) < len(src):
-            # noisy points: the last stage again on a sample as large as the noise asks for (the
-            # uncertainty falls as 1 / sqrt(size)), both sides projected onto their local planes
-            sample = _sample(len(src), math.ceil(len(sample) * SAMPLE_MARGIN * (result.uncertainty / goal) ** 2), seed)
-            smooth_src, _ = _plane_projections(src, sample)
-            smooth_tgt, smooth_normals = _plane_projections(tgt, None)
+        if refine == "point_to_plane":
+            result = _last_stage(src, tgt, tgt_normals, result.transform, threshold, src_tree, fine_tree, seed)
+        else:
+            sample = _sample(len(src), 2 * REFINE_SAMPLE, seed)
+            fine_target = tgt if tgt_normals is None else PointCloud(tgt, normals=tgt_normals)
             result = align(
-                smooth_src, PointCloud(smooth_tgt, normals=smooth_normals), init=result.transform, method=refine,
-                threshold=threshold, max_iterations=30, tolerance=REFINE_TOLERANCE,
+                src[sample], fine_target, init=result.transform, method=refine, threshold=threshold, max_iterations=30,
+                tolerance=REFINE_TOLERANCE, target_tree=fine_tree,
             )
-            n_iter += result.n_iter
+        n_iter += result.n_iter
         T, converged = result.transform, result.converged
         fitness, rmse = result.fitness, result.inlier_rmse
         threshold = result.threshold
@@ -260,29 +256,50 @@ def register_global(
     )
 
 
-def _source_side(src, viewpoint, voxel_size, descriptors, tgt, refine, threshold):
-    """(the source's descriptors, unless given; its distinct points, from which the last
-    refinement stage samples; the target's :func:`point_tree` for that stage and its
-    threshold, default from the target's spacing; None and the given threshold without
-    refinement)."""
+def _source_side(src, viewpoint, voxel_size, descriptors, tgt, tgt_normals, refine, threshold):
+    """(the source's descriptors, unless given; both clouds' distinct points (the target's
+    with its normals) and their :func:`point_tree`, for the last refinement stage; that stage's
+    threshold, by default :func:`align`'s from the spacing of whichever cloud gives the
+    smaller one, so that it is the same in both directions; None for trees and the given
+    threshold without refinement)."""
     if descriptors is None:
         descriptors = _descriptors(src, viewpoint, voxel_size)
     if refine is None:
-        return descriptors, src, None, threshold
-    tree = point_tree(tgt)
-    return descriptors, distinct_points(src)[0], tree, default_threshold(tgt, tree) if threshold is None else threshold
+        return descriptors, src, None, tgt, tgt_normals, None, threshold
+    src, _, src_tree = distinct_target(src, None, None)
+    tgt, tgt_normals, tgt_tree = distinct_target(tgt, tgt_normals, None)
+    if threshold is None:
+        threshold = min(default_threshold(tgt, tgt_tree), default_threshold(src, src_tree))
+    return descriptors, src, src_tree, tgt, tgt_normals, tgt_tree, threshold
 
 
-def _plane_projections(points: np.ndarray, rows: np.ndarray | None) -> tuple[np.ndarray, np.ndarray]:
-    """``(projected (m, 3), normals (m, 3))``: the points ``points[rows]`` (all when None), each
-    projected onto the least-squares plane of its :data:`DENOISE_NEIGHBOURS` nearest points
-    of ``points``, and that plane's unit normal."""
-    queries = points if rows is None else points[rows]
-    _, nbr = point_tree(points).query(queries, k=min(DENOISE_NEIGHBOURS, len(points)), workers=query_workers(len(queries)))
+def _last_stage(src, tgt, tgt_normals, T, threshold, src_tree, tgt_tree, seed) -> Alignment:
+    """Two-way ICP (:func:`.two_way.refine_two_way`) from ``T`` on :data:`REFINE_SAMPLE`
+    points of each cloud; when its uncertainty misses :data:`PRECISION` x the larger
+    bounding-box diagonal (noisy points), once more on samples as large as the noise asks
+    for (the uncertainty falls as 1 / sqrt(size)), both clouds projected onto their local
+    planes."""
+    options = dict(threshold=threshold, seed=seed, max_iterations=30, tolerance=REFINE_TOLERANCE)
+    result = refine_two_way(src, tgt, T, sample=REFINE_SAMPLE, source_tree=src_tree, target_tree=tgt_tree, target_normals=tgt_normals, **options)
+    goal = PRECISION * max(box_diagonal(src), box_diagonal(tgt))
+    if not result.uncertainty > goal or max(len(src), len(tgt)) <= REFINE_SAMPLE:
+        return result
+    # a power of two times the first sample, so that both directions choose the same size
+    size = REFINE_SAMPLE * 2 ** math.ceil(math.log2(SAMPLE_MARGIN * (result.uncertainty / goal) ** 2))
+    (smooth_src, src_normals), (smooth_tgt, smooth_normals) = _plane_projections(src, src_tree), _plane_projections(tgt, tgt_tree)
+    again = refine_two_way(smooth_src, smooth_tgt, result.transform, sample=size, source_normals=src_normals, target_normals=smooth_normals, **options)
+    return replace(again, n_iter=result.n_iter + again.n_iter)
+
+
+def _plane_projections(points: np.ndarray, tree: cKDTree) -> tuple[np.ndarray, np.ndarray]:
+    """``(projected (n, 3), normals (n, 3))``: every point projected onto the least-squares
+    plane of its :data:`DENOISE_NEIGHBOURS` nearest points (``tree``: their cKDTree), and that
+    plane's unit normal."""
+    _, nbr = tree.query(points, k=min(DENOISE_NEIGHBOURS, len(points)), workers=query_workers(len(points)))
     nbr = np.ascontiguousarray(nbr, dtype=np.int64)
     normals = pca_normals(points, nbr)
-    offset = np.einsum("ij,ij->i", queries - points[nbr].mean(axis=1), normals)
-    return queries - offset[:, None] * normals, normals
+    offset = np.einsum("ij,ij->i", points - points[nbr].mean(axis=1), normals)
+    return points - offset[:, None] * normals, normals
 
 
 def _check_voxel_size(voxel_size) -> float:

@@ -210,16 +210,22 @@ def pose_change(before: np.ndarray, after: np.ndarray, points: np.ndarray) -> tu
 
 
 def _uncertainty(level: _Level, T: np.ndarray, trim: float) -> float:
-    """RMS displacement of the matched source points that the residual noise of the final
-    trimmed point-to-plane matches predicts: ``sigma * sqrt(trace(H^-1))`` of the normalized
-    system (rotation in units of the matches' RMS radius), over its constrained directions."""
+    """:func:`spread` of the final trimmed point-to-plane matches of ``level`` at ``T``."""
     p, j, _, _ = _matches(level, T, trim)
     if len(p) <= 6:
         return float("nan")
     q, n = level.target[j], level.normals_at(j)
+    return spread(p, q, n, _plane_system(p, q, n)[0][0])
+
+
+def spread(p: np.ndarray, q: np.ndarray, n: np.ndarray, H: np.ndarray) -> float:
+    """RMS displacement of the moved points ``p (m, 3)`` that the residual noise of their
+    point-to-plane pairs (targets ``q``, normals ``n``) predicts: ``sigma * sqrt(trace(H^-1))``
+    of their normalized system ``H (6, 6)`` (rotation in units of the points' RMS radius),
+    over its constrained directions (:data:`DEGENERACY_RATIO`). Points' units."""
     residual = np.einsum("ij,ij->i", q - p, n)
-    sigma2 = float(residual @ residual) / (len(p) - 6)
-    vals = np.linalg.eigvalsh(_plane_system(p, q, n)[0][0])
+    sigma2 = float(residual @ residual) / max(len(p) - 6, 1)
+    vals = np.linalg.eigvalsh(H)
     vals = vals[vals > DEGENERACY_RATIO * vals[-1]]
     return math.sqrt(sigma2 * float(np.sum(1.0 / vals)))
 
