@@ -4,6 +4,11 @@
 - :func:`orient_normals` — consistent signs: towards a viewpoint, or propagated along the
   minimum spanning tree of the k-nearest-neighbour graph (Hoppe et al. 1992) and turned
   outward for closed shapes.
+
+Both work on the *distinct* points: a point stored several times (some public clouds store
+every point twice) is one neighbour of the others, not several, and its copies get the
+normal of its first occurrence. Duplicates are looked for only when the neighbour query
+finds a point at distance zero from another, so a cloud without any costs nothing more.
 """
 
 from __future__ import annotations
@@ -12,6 +17,7 @@ import numpy as np
 from numba import njit
 from scipy.spatial import cKDTree
 
+from scanmesh.distinct import first_occurrences
 from scanmesh.errors import DegenerateInputError
 from scanmesh.geometry import check_finite, real_points
 from scanmesh.spanning_tree import minimum_spanning_tree
@@ -25,7 +31,9 @@ def estimate_normals(points, *, k: int = 16, tree: cKDTree | None = None, worker
     point's ``k`` nearest neighbours, the point itself included (``k`` is capped at ``n``).
     ``tree`` is a :class:`scipy.spatial.cKDTree` already built on ``points``, reused when given;
     ``workers``: threads of its neighbour query (cKDTree's meaning: -1 all cores).
-    Raises :class:`~scanmesh.errors.DegenerateInputError` for fewer than 3 points.
+    The neighbours are distinct points: a point stored several times has the normal of its
+    first occurrence, from its ``k`` nearest distinct points.
+    Raises :class:`~scanmesh.errors.DegenerateInputError` for fewer than 3 distinct points.
     """
     pts = real_points(points, dims=(3,), caller="estimate_normals")
     check_finite(pts, "estimate_normals")
@@ -38,11 +46,19 @@ def estimate_normals(points, *, k: int = 16, tree: cKDTree | None = None, worker
     work, _ = to_working(pts)
     if tree is None:
         tree = cKDTree(work)
-        _, nbr = tree.query(work, k=min(k, n), workers=workers)
+        dist, nbr = tree.query(work, k=min(k, n), workers=workers)
     elif tree.n != n:
         raise ValueError(f"tree holds {tree.n} points but points has {n}")
     else:
-        _, nbr = tree.query(pts, k=min(k, n), workers=workers)
+        dist, nbr = tree.query(pts, k=min(k, n), workers=workers)
+    if not dist[:, 1].all():  # a point coincides with another: neighbours among the distinct points
+        first, slot = first_occurrences(work)
+        if len(first) < n:
+            distinct = work[first]
+            if len(distinct) < 3:
+                raise DegenerateInputError(f"estimate_normals needs at least 3 distinct points, got {len(distinct)} ({n} in all)")
+            _, nbr = cKDTree(distinct).query(distinct, k=min(k, len(distinct)), workers=workers)
+            return pca_normals(distinct, np.ascontiguousarray(nbr, dtype=np.int64))[slot]
     return pca_normals(work, np.ascontiguousarray(nbr, dtype=np.int64))
 
 
@@ -64,6 +80,9 @@ def orient_normals(points, normals, *, k: int = 16, viewpoint=None, outward: boo
     ``sum_i n_i . (p_i - c)`` is negative (``c`` its centroid): for a closed, evenly
     sampled surface that sum estimates three times the enclosed volume (divergence
     theorem), so it is positive exactly when the normals point outward.
+    Without a viewpoint the tree joins distinct points (each point stored several times
+    counted once, with the normal of its first occurrence); each copy is then signed like
+    its first occurrence.
     """
     pts = real_points(points, dims=(3,), caller="orient_normals")
     check_finite(pts, "orient_normals")
@@ -83,7 +102,15 @@ def orient_normals(points, normals, *, k: int = 16, viewpoint=None, outward: boo
     if k < 2:
         raise ValueError(f"orient_normals needs k >= 2 neighbours, got k={k}")
     work, _ = to_working(pts)  # far-out units: squared distances stay in range
-    _, nbr = cKDTree(work).query(work, k=min(k, n), workers=-1)
+    dist, nbr = cKDTree(work).query(work, k=min(k, n), workers=-1)
+    if n > 1 and not dist[:, 1].all():  # a point coincides with another: orient the distinct points
+        first, slot = first_occurrences(work)
+        if len(first) < n:
+            distinct = work[first]
+            _, nbr = cKDTree(distinct).query(distinct, k=min(k, len(distinct)), workers=-1)
+            nbr = np.ascontiguousarray(np.reshape(nbr, (len(distinct), -1)), dtype=np.int64)
+            signed = orient_by_tree(distinct, nrm[first], nbr, outward=outward)[slot]
+            return np.where((np.einsum("ij,ij->i", nrm, signed) < 0)[:, None], -nrm, nrm)
     return orient_by_tree(work, nrm, np.ascontiguousarray(nbr, dtype=np.int64), outward=outward)
 
 

@@ -197,8 +197,9 @@ def local_frames(points: np.ndarray, *, k: int = 10) -> tuple[np.ndarray, np.nda
     """Unoriented PCA normals ``(n, 3)`` from the ``k`` nearest neighbours and the local
     spacing ``(n,)`` (distance to the 4th nearest other point), for shading and splat sizes.
 
-    Non-finite points get NaN; with fewer than 5 points the spacing is 0 and the normals
-    point along z.
+    Neighbours are distinct points: a point stored several times gets the normal and
+    spacing of its first occurrence. Non-finite points get NaN; with fewer than 5
+    (distinct) points the spacing is 0 and the normals point along z.
     """
     from scipy.spatial import cKDTree
 
@@ -210,9 +211,16 @@ def local_frames(points: np.ndarray, *, k: int = 10) -> tuple[np.ndarray, np.nda
     if len(good) < 5:
         normals[ok], spacing[ok] = (0.0, 0.0, 1.0), 0.0
         return normals, spacing
+    from .distinct import first_occurrences
     from .normals import pca_normals
 
     dist, idx = cKDTree(good).query(good, k=min(k, len(good)))
+    if not dist[:, 1].all():  # a point coincides with another: the frames of the distinct points
+        first, slot = first_occurrences(good)
+        if len(first) < len(good):
+            distinct_normals, distinct_spacing = local_frames(good[first], k=k)
+            normals[ok], spacing[ok] = distinct_normals[slot], distinct_spacing[slot]
+            return normals, spacing
     normals[ok] = pca_normals(good, idx.astype(np.int64))
     spacing[ok] = dist[:, 4]
     return normals, spacing

@@ -30,6 +30,7 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from scanmesh import graph_kernels as gk
+from scanmesh.distinct import first_occurrences
 from scanmesh.errors import DegenerateInputError, InvalidDataError
 from scanmesh.geometry import check_finite, index_dtype, real_points
 
@@ -265,9 +266,10 @@ def _dedupe(pts: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     every distinct point, ascending, and ``(d, 2)`` int64 pairs (first occurrence,
     duplicate). ``-0.0`` equals ``0.0``.
     """
-    rep = gk.first_occurrences(pts, np.argsort(pts[:, 0]))
+    first, slot = first_occurrences(pts)
+    rep = first[slot]
     dup = np.flatnonzero(rep != np.arange(pts.shape[0]))
-    return np.flatnonzero(rep == np.arange(pts.shape[0])), np.stack([rep[dup], dup], axis=1)
+    return first, np.stack([rep[dup], dup], axis=1)
 
 
 def _edge_lengths(pts: np.ndarray, edges: np.ndarray) -> np.ndarray:

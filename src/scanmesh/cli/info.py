@@ -17,11 +17,13 @@ def add_arguments(parser) -> None:
 
 
 def spacing_stats(points) -> dict:
-    """Nearest-neighbour spacing of ``(n, 3)`` points (file units) and the count of exact duplicates."""
+    """Nearest-neighbour spacing of the distinct ``(n, 3)`` points (file units) and the count of exact duplicates."""
     import numpy as np
     from scipy.spatial import cKDTree
 
-    unique = np.unique(points, axis=0)
+    from ..distinct import distinct_points
+
+    unique, _ = distinct_points(points)
     stats = {"duplicates": int(len(points) - len(unique))}
     if len(unique) >= 2:
         dist, _ = cKDTree(unique).query(unique, k=2)

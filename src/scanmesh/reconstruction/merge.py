@@ -5,8 +5,9 @@ Each scan is moved to the common (world) frame by its pose (4x4 scan -> world, a
 concatenated in order. Where scans overlap, the surface is sampled by both; with
 ``dedup`` a point of a later scan is dropped when a kept point of an *earlier* scan lies
 within ``spacing_factor`` times its local spacing (the mean distance to its
-:data:`SPACING_NEIGHBOURS` nearest neighbours in its own scan). Points of one scan are
-never compared with each other, so a single scan passes unchanged.
+:data:`SPACING_NEIGHBOURS` nearest distinct neighbours in its own scan: a point the scan
+stores twice is not its own neighbour). Points of one scan are never compared with each
+other, so a single scan passes unchanged (its repeated points too).
 
 The result keeps, per point, which scan it came from (attribute ``scan``, int32) and its
 index in that scan (attribute ``scan_index``, int64: the index map back to the inputs),
@@ -25,6 +26,7 @@ from collections.abc import Sequence
 import numpy as np
 from scipy.spatial import cKDTree
 
+from ..distinct import first_occurrences
 from ..geometry import PointCloud, as_points, check_finite
 from ..transforms import apply_transform, is_rotation
 
@@ -125,11 +127,16 @@ def _rigid(T, i: int) -> np.ndarray:
 
 
 def _spacing(points: np.ndarray) -> np.ndarray:
-    """Per point mean distance to its nearest neighbours in the same scan (``inf`` for a lone point)."""
+    """Per point mean distance to its nearest distinct neighbours in the same scan (``inf``
+    for a lone point); a point stored several times gets the spacing of its first occurrence."""
     k = min(SPACING_NEIGHBOURS, len(points) - 1)
     if k < 1:
         return np.full(len(points), np.inf)
     d, _ = cKDTree(points).query(points, k=k + 1)
+    if not d[:, 1].all():  # a point coincides with another
+        first, slot = first_occurrences(points)
+        if len(first) < len(points):
+            return _spacing(points[first])[slot]
     return d[:, 1:].mean(axis=1)
 
 

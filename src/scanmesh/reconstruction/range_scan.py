@@ -243,7 +243,9 @@ def reconstruct_range(
             faces, back = _orient_grid_faces(X, faces)
             reasons["back_facing"] = back
         reasons["long_edge"] = _long_edges(faces, X, spacing, _edge_keys(tree_edges, n), max_edge_factor)
-        reasons["view_angle"] = _steep(faces, local, frame, max_view_angle_deg, _depth_steps(points, frame, faces))
+        # exact duplicates merge in the view plane too: none there, none at all
+        steps = _depth_steps(points, frame, faces, distinct=None if n_dup else n)
+        reasons["view_angle"] = _steep(faces, local, frame, max_view_angle_deg, steps)
     carved = {}
     drop = np.zeros(len(faces), bool)
     for name, mask in reasons.items():
@@ -469,12 +471,13 @@ def _long_edges(faces, X, spacing, tree_keys, factor: float) -> np.ndarray:
     return out
 
 
-def _depth_steps(points: np.ndarray, frame: ViewFrame, faces: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
+def _depth_steps(points: np.ndarray, frame: ViewFrame, faces: np.ndarray, *, distinct: int | None = None) -> tuple[np.ndarray, np.ndarray] | None:
     """``(depth (n,), step (n,))`` when the sensor quantized depth, else None.
 
     Depth is the coordinate nearest the view direction (within 30 degrees). It is
     quantized when it takes at least :data:`QUANTIZED_MIN_LEVELS` distinct values but
-    fewer than :data:`QUANTIZED_SHARE` per point, and at least
+    fewer than :data:`QUANTIZED_SHARE` per distinct point (``distinct``: their count,
+    counted when None; a point stored twice is one sample), and at least
     :data:`QUANTIZED_FLAT_FACES` of the ``faces (m, 3)`` have their three corners at one
     depth: a sensor's steps are coarser than its pixels, so most faces lie flat on a step
     even on tilted surfaces (a noiseless ramp whose depth changes every row has few
@@ -487,6 +490,12 @@ def _depth_steps(points: np.ndarray, frame: ViewFrame, faces: np.ndarray) -> tup
     depth = points[:, axis]
     levels, index = np.unique(depth, return_inverse=True)
     if not QUANTIZED_MIN_LEVELS <= len(levels) < QUANTIZED_SHARE * len(points):
+        return None
+    if distinct is None:
+        from ..distinct import first_occurrences
+
+        distinct = len(first_occurrences(points)[0])
+    if not len(levels) < QUANTIZED_SHARE * distinct:
         return None
     corners = index[faces]
     flat = (corners[:, 0] == corners[:, 1]) & (corners[:, 1] == corners[:, 2])

@@ -24,7 +24,8 @@ def cluster_decimate(vertices: np.ndarray, faces: np.ndarray, max_faces: int) ->
     Only vertices used by a face are kept, in their order. Vertices are snapped to a cubic grid (each occupied cell becomes the mean of its
     vertices), faces whose corners fall in fewer than three cells are dropped, and
     repeated faces are kept once. The cell starts at the median nearest-neighbour spacing
-    times sqrt(2 vertices / max_faces) and grows (at most 3 times, by 1.25 each) until the face
+    times sqrt(2 vertices / max_faces), both of the distinct vertex positions, and grows
+    (at most 3 times, by 1.25 each) until the face
     budget is met; a mesh of long crossing faces (the generic Delaunay of a whole
     object) that still has too many then keeps an evenly spaced subset of them. Good
     enough for a preview; not a topology-preserving simplification.
@@ -35,10 +36,13 @@ def cluster_decimate(vertices: np.ndarray, faces: np.ndarray, max_faces: int) ->
         return _compact(V, F)
     from scipy.spatial import cKDTree
 
-    # on a surface sampled every s, cells of h keep about n (s / h)^2 vertices, twice as many faces
-    used = V[np.unique(F)]
+    from ..distinct import distinct_points
+
+    # on a surface sampled every s, cells of h keep about n (s / h)^2 vertices, twice as many faces;
+    # n and s of the distinct positions: an unwelded mesh (one vertex per face corner) repeats each vertex
+    used, _ = distinct_points(V[np.unique(F)])
     sample = used[:: max(1, len(used) // 5000)]
-    spacing = float(np.median(cKDTree(used).query(sample, k=2)[0][:, 1]))
+    spacing = float(np.median(cKDTree(used).query(sample, k=2)[0][:, 1])) if len(used) > 1 else 0.0
     cell = (spacing or float(np.ptp(used, axis=0).max()) or 1.0) * np.sqrt(2.0 * len(used) / max_faces)
     lo = V.min(axis=0)
     for attempt in range(4):

@@ -208,10 +208,19 @@ def _open3d_cloud(o3d, loaded: Loaded):
 
 
 def open3d_ball_pivoting(loaded: Loaded) -> Mesh:
-    """Open3D ball pivoting with radii 1.5, 3 and 6 times the mean nearest-neighbour distance."""
+    """Open3D ball pivoting with radii 1.5, 3 and 6 times the mean nearest-neighbour distance
+    (of the distinct points: Open3D's is 0 at a point stored twice)."""
     o3d = _open3d()
     pcd = _open3d_cloud(o3d, loaded)
-    spacing = float(np.mean(np.asarray(pcd.compute_nearest_neighbor_distance())))
+    nearest = np.asarray(pcd.compute_nearest_neighbor_distance())
+    if not nearest.all():
+        from scipy.spatial import cKDTree
+
+        from ..distinct import distinct_points
+
+        distinct, _ = distinct_points(loaded.cloud.points)
+        nearest = cKDTree(distinct).query(distinct, k=2)[0][:, 1]
+    spacing = float(np.mean(nearest))
     radii = o3d.utility.DoubleVector([1.5 * spacing, 3.0 * spacing, 6.0 * spacing])
     mesh = o3d.geometry.TriangleMesh.create_from_point_cloud_ball_pivoting(pcd, radii)
     return Mesh(np.asarray(mesh.vertices), np.asarray(mesh.triangles, dtype=np.int64))
