@@ -86,8 +86,8 @@ def test_given_descriptors_give_the_computed_result(blob_scans):
     m = len(tgt_d.points)
     assert tgt_d.normals.shape == (m, 3) and tgt_d.features.shape == (m, FPFH_LENGTH) and tgt_d.voxel_size == voxel
     assert not tgt_d.features.flags.writeable
-    facing = np.einsum("ij,ij->i", tgt_d.normals, target.viewpoint[:3, 3] - tgt_d.points)
-    assert (facing >= 0).all()  # oriented towards the sensor
+    assert target.is_orthographic
+    assert (tgt_d.normals @ target.viewpoint[:3, 2] >= 0).all()  # facing the (orthographic) sensor
     with pytest.raises(ValueError, match="voxel_size"):
         register_global(source, target, voxel_size=2 * voxel, target_descriptors=tgt_d)
     with pytest.raises(ValueError, match="Descriptors"):
@@ -206,9 +206,12 @@ def test_orient_towards_faces_the_sensor():
     normals = rng.normal(size=(100, 3))
     normals /= np.linalg.norm(normals, axis=1, keepdims=True)
     pose = rigid(np.eye(3), [0.0, 0.0, 10.0])
-    out = orient_towards(pts, normals, pose, np.zeros((100, 1), np.int64))
+    out = orient_towards(pts, normals, (pose, False), np.zeros((100, 1), np.int64))
     assert (np.einsum("ij,ij->i", out, pose[:3, 3] - pts) >= 0).all()
     np.testing.assert_array_equal(np.abs(out), np.abs(normals))
+    tilted = rigid(Rotation.from_euler("x", 30, degrees=True).as_matrix(), [0.0, 0.0, 10.0])
+    parallel = orient_towards(pts, normals, (tilted, True), np.zeros((100, 1), np.int64))  # orthographic: its +z
+    assert (parallel @ tilted[:3, 2] >= 0).all()
 
 
 def _cap(rng, n=600):

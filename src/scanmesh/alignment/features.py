@@ -38,20 +38,45 @@ def fpfh(points: np.ndarray, normals: np.ndarray, *, radius: float, tree: cKDTre
     return _fpfh_kernel(points, normals, pairs.reshape(-1, 2))
 
 
-def orient_towards(points: np.ndarray, normals: np.ndarray, viewpoint: np.ndarray | None, nbr: np.ndarray) -> np.ndarray:
-    """``normals (n, 3)`` of ``points (n, 3)`` with consistent signs, a new array: turned
-    towards the position ``viewpoint[:3, 3]`` of a 4x4 sensor pose when there is one; else
-    propagated along the neighbour graph ``nbr (n, k) int64`` (rows: each point's nearest
-    points) and turned outward (:func:`scanmesh.normals.orient_by_tree`). The second rule
-    moves with the points, so that two views of a surface in any relative pose get the
-    same signs on their overlap: a fixed direction such as +z (a scanner looking along -z,
-    as in Stanford range scans) does not, and registration of bare views moved by
-    a rotation of more than 90 degrees then fails (measured on partial views of the bunny
-    and the dragon under random rotations: 3 of 25 and 6 of 25 registered with +z, 23 and
-    22 of 25 with this rule)."""
-    if viewpoint is not None:
-        return orient_normals(points, normals, viewpoint=np.asarray(viewpoint, dtype=np.float64)[:3, 3])
-    return orient_by_tree(points, normals, nbr)
+def orient_towards(points: np.ndarray, normals: np.ndarray, sensor: tuple[np.ndarray, bool] | None, nbr: np.ndarray) -> np.ndarray:
+    """``normals (n, 3)`` of ``points (n, 3)`` with consistent signs, a new array.
+
+    ``sensor`` ``(pose (4, 4), orthographic)`` (from :func:`shared_sensors`): turned towards
+    the pose's position, or, for an orthographic scanner (parallel rays along the pose's
+    -z), towards its +z axis. None: propagated along the neighbour graph ``nbr (n, k)
+    int64`` (rows: each point's nearest points) and turned outward
+    (:func:`scanmesh.normals.orient_by_tree`). That rule moves with the points, so that two
+    views of a surface in any relative pose get the same signs on their overlap: a fixed
+    direction such as +z (a scanner looking along -z, as in Stanford range scans) does not,
+    and registration of bare views turned over then fails (measured on 25 pairs of partial
+    views each of the bunny and the dragon, overlap 30-70%, random rotations, noise 0.5
+    spacing per axis: 13 and 11 registered within 1 degree with +z, 24 and 21 with this rule).
+    """
+    if sensor is None:
+        return orient_by_tree(points, normals, nbr)
+    pose, orthographic = np.asarray(sensor[0], dtype=np.float64), sensor[1]
+    if orthographic:
+        return np.where((normals @ pose[:3, 2] < 0)[:, None], -normals, normals)
+    return orient_normals(points, normals, viewpoint=pose[:3, 3])
+
+
+def sensor_of(cloud) -> tuple[np.ndarray, bool] | None:
+    """``(viewpoint (4, 4), orthographic)`` of a PointCloud with a viewpoint, else None."""
+    from ..geometry import PointCloud
+
+    if not isinstance(cloud, PointCloud) or cloud.viewpoint is None:
+        return None
+    return cloud.viewpoint, cloud.is_orthographic
+
+
+def shared_sensors(clouds) -> list:
+    """:func:`sensor_of` each of ``clouds`` when every one has a sensor, else None for all:
+    two clouds whose normals follow different rules (one faces its sensor, one is oriented
+    along its graph) disagree on the signs of their overlap, and their descriptors then
+    match nothing (measured: PCL's bun4.pcd, no VIEWPOINT, onto bun0.pcd, identity
+    VIEWPOINT, 164 degrees off)."""
+    sensors = [sensor_of(c) for c in clouds]
+    return sensors if all(x is not None for x in sensors) else [None] * len(sensors)
 
 
 @njit(cache=True, nogil=True)

@@ -29,7 +29,7 @@ from scipy.spatial import cKDTree
 
 from ..geometry import PointCloud
 from ..normals import pca_normals
-from .features import fpfh, orient_towards
+from .features import fpfh, orient_towards, sensor_of, shared_sensors
 from .icp import (
     METHODS,
     align,
@@ -111,12 +111,12 @@ def describe(cloud, voxel_size: float) -> Descriptors:
     consistent along the neighbour graph and turned outward, :func:`.features.orient_towards`),
     FPFH with a radius of :data:`FEATURE_RADIUS` voxels."""
     points, _ = cloud_arrays(cloud, "cloud", caller="describe")
-    return _descriptors(points, getattr(cloud, "viewpoint", None), _check_voxel_size(voxel_size))
+    return _descriptors(points, sensor_of(cloud), _check_voxel_size(voxel_size))
 
 
-def _descriptors(points, viewpoint, voxel_size) -> Descriptors:
-    """:func:`describe` of checked ``points``."""
-    ds, normals, features = _describe(points, viewpoint, voxel_size)
+def _descriptors(points, sensor, voxel_size) -> Descriptors:
+    """:func:`describe` of checked ``points`` (``sensor``: :func:`.features.sensor_of` or None)."""
+    ds, normals, features = _describe(points, sensor, voxel_size)
     for a in (ds, normals, features):
         a.flags.writeable = False
     return Descriptors(ds, normals, features, cKDTree(features), voxel_size)
@@ -133,6 +133,7 @@ def register_global(
     confidence: float = 0.999,
     min_fitness: float = 0.25,
     seed: int = 0,
+    precision: float | None = PRECISION,
     source_descriptors: Descriptors | None = None,
     target_descriptors: Descriptors | None = None,
 ) -> Alignment:
@@ -141,8 +142,8 @@ def register_global(
     ``source``, ``target``: PointCloud, Mesh or ``(n, 3)`` arrays, same units. Both are
     voxel down-sampled at ``voxel_size`` (default :data:`VOXEL_FRACTION` x the target's
     bounding-box diagonal); normals (k=16 PCA) are turned towards the cloud's
-    ``viewpoint`` when it has one, else made consistent along their neighbour graph and
-    turned outward (a rule that moves with the points); FPFH descriptors use a radius of :data:`FEATURE_RADIUS` voxels.
+    ``viewpoint`` when both clouds have one, else made consistent along their neighbour
+    graph and turned outward (a rule that moves with the points); FPFH descriptors use a radius of :data:`FEATURE_RADIUS` voxels.
     RANSAC (``seed`` fixes the draws, so the result is deterministic) stops after
     ``max_ransac_iterations`` draws or once ``confidence`` is reached for the best
     inlier ratio so far; inliers lie within :data:`INLIER_DISTANCE` voxels, their
@@ -154,7 +155,8 @@ def register_global(
     cloud gives the smaller), tolerance :data:`REFINE_TOLERANCE`: point-to-plane two ways
     (:func:`.two_way.refine_two_way`, :data:`REFINE_SAMPLE` points of each cloud, so that
     registering B onto A gives the inverse of A onto B), enlarged and denoised once when
-    its ``uncertainty`` misses :data:`PRECISION` x the target's diagonal; point-to-point
+    its ``uncertainty`` misses ``precision`` x the larger bounding-box diagonal (None: never,
+    for a result that is refined further anyway); point-to-point
     one way. ``fitness``/``inlier_rmse`` are those of the last stage.
     When the fitness is below ``min_fitness`` the result has ``degenerate=True`` and a
     ``degenerate_reason`` saying the registration failed (no exception is raised).
@@ -184,9 +186,9 @@ def register_global(
         # the source's descriptors and the target's tree for the last stage do not depend on
         # the target's descriptors, and their kernels release the GIL: they are made on a
         # second thread (a second core, when one is free)
-        viewpoints = getattr(source, "viewpoint", None), getattr(target, "viewpoint", None)
-        pending = pool.submit(_source_side, src, viewpoints[0], voxel_size, source_descriptors, tgt, tgt_normals, refine, threshold)
-        tgt_d = _descriptors(tgt, viewpoints[1], voxel_size) if target_descriptors is None else target_descriptors
+        sensors = shared_sensors([source, target])
+        pending = pool.submit(_source_side, src, sensors[0], voxel_size, source_descriptors, tgt, tgt_normals, refine, threshold)
+        tgt_d = _descriptors(tgt, sensors[1], voxel_size) if target_descriptors is None else target_descriptors
         src_d, src, src_tree, tgt, tgt_normals, fine_tree, threshold = pending.result()
     src_ds, src_n, tgt_ds, tgt_n = src_d.points, src_d.normals, tgt_d.points, tgt_d.normals
     corr_s, corr_t = _match(src_d, tgt_d)
@@ -219,7 +221,7 @@ def register_global(
         )
         n_iter += result.n_iter
         if refine == "point_to_plane":
-            result = _last_stage(src, tgt, tgt_normals, result.transform, threshold, src_tree, fine_tree, seed)
+            result = _last_stage(src, tgt, tgt_normals, result.transform, threshold, src_tree, fine_tree, seed, precision)
         else:
             sample = _sample(len(src), 2 * REFINE_SAMPLE, seed)
             fine_target = tgt if tgt_normals is None else PointCloud(tgt, normals=tgt_normals)
@@ -256,14 +258,14 @@ def register_global(
     )
 
 
-def _source_side(src, viewpoint, voxel_size, descriptors, tgt, tgt_normals, refine, threshold):
+def _source_side(src, sensor, voxel_size, descriptors, tgt, tgt_normals, refine, threshold):
     """(the source's descriptors, unless given; both clouds' distinct points (the target's
     with its normals) and their :func:`point_tree`, for the last refinement stage; that stage's
     threshold, by default :func:`align`'s from the spacing of whichever cloud gives the
     smaller one, so that it is the same in both directions; None for trees and the given
     threshold without refinement)."""
     if descriptors is None:
-        descriptors = _descriptors(src, viewpoint, voxel_size)
+        descriptors = _descriptors(src, sensor, voxel_size)
     if refine is None:
         return descriptors, src, None, tgt, tgt_normals, None, threshold
     src, _, src_tree = distinct_target(src, None, None)
@@ -273,15 +275,17 @@ def _source_side(src, viewpoint, voxel_size, descriptors, tgt, tgt_normals, refi
     return descriptors, src, src_tree, tgt, tgt_normals, tgt_tree, threshold
 
 
-def _last_stage(src, tgt, tgt_normals, T, threshold, src_tree, tgt_tree, seed) -> Alignment:
+def _last_stage(src, tgt, tgt_normals, T, threshold, src_tree, tgt_tree, seed, precision) -> Alignment:
     """Two-way ICP (:func:`.two_way.refine_two_way`) from ``T`` on :data:`REFINE_SAMPLE`
-    points of each cloud; when its uncertainty misses :data:`PRECISION` x the larger
+    points of each cloud; when its uncertainty misses ``precision`` x the larger
     bounding-box diagonal (noisy points), once more on samples as large as the noise asks
     for (the uncertainty falls as 1 / sqrt(size)), both clouds projected onto their local
     planes."""
     options = dict(threshold=threshold, seed=seed, max_iterations=30, tolerance=REFINE_TOLERANCE)
     result = refine_two_way(src, tgt, T, sample=REFINE_SAMPLE, source_tree=src_tree, target_tree=tgt_tree, target_normals=tgt_normals, **options)
-    goal = PRECISION * max(box_diagonal(src), box_diagonal(tgt))
+    if precision is None:
+        return result
+    goal = precision * max(box_diagonal(src), box_diagonal(tgt))
     if not result.uncertainty > goal or max(len(src), len(tgt)) <= REFINE_SAMPLE:
         return result
     # a power of two times the first sample, so that both directions choose the same size
@@ -309,7 +313,7 @@ def _check_voxel_size(voxel_size) -> float:
     return voxel_size
 
 
-def _describe(points, viewpoint, voxel_size):
+def _describe(points, sensor, voxel_size):
     """Down-sampled points, their oriented normals and FPFH descriptors."""
     ds, _ = voxel_down_sample(points, voxel_size)
     if len(ds) < 3:
@@ -317,7 +321,7 @@ def _describe(points, viewpoint, voxel_size):
     tree = point_tree(ds)
     _, nbr = tree.query(ds, k=min(16, len(ds)), workers=query_workers(len(ds)))
     nbr = np.ascontiguousarray(nbr, dtype=np.int64)
-    normals = orient_towards(ds, pca_normals(ds, nbr), viewpoint, nbr)
+    normals = orient_towards(ds, pca_normals(ds, nbr), sensor, nbr)
     return ds, normals, fpfh(ds, normals, radius=FEATURE_RADIUS * voxel_size, tree=tree)
 
 

@@ -117,8 +117,8 @@ def align(
     matched source point more than ``tolerance`` x that level's threshold.
     ``target_tree``: a :func:`point_tree` of exactly the target's points, used instead of
     building one (the result is the same); ValueError when it holds other points.
-    A target that repeats points (a file storing every point twice) is used with each
-    distinct point once: spacing, normals and matches come from the distinct points.
+    Clouds that repeat points (a file storing every point twice) are used with each
+    distinct point once: spacing, normals, matches and fitness come from the distinct points.
     ``verify``: also run :func:`~scanmesh.alignment.register_global` and set ``warning``
     when its pose differs from ICP's by more than :data:`BASIN_DEGREES` degrees or the
     threshold and brings at least :data:`BASIN_MARGIN` more of the source within the
@@ -141,6 +141,7 @@ def align(
     if not tolerance > 0:
         raise ValueError(f"tolerance must be positive, got {tolerance}")
     src, _ = cloud_arrays(source, "source", caller="align")
+    src = distinct_points(src)[0]
     tgt, tgt_normals = cloud_arrays(target, "target", caller="align")
     if verify is None:
         verify = init is None

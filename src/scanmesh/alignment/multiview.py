@@ -41,6 +41,7 @@ from ..geometry import check_finite, points_of
 from ..normals import estimate_normals
 from ..progress import Progress
 from ..transforms import apply_transform, invert_rigid
+from .features import shared_sensors
 from .global_registration import VOXEL_FRACTION, describe, register_global
 from .icp import align, point_spacing
 from .pose_graph import (
@@ -196,7 +197,7 @@ def align_scans(
     if not (np.isfinite(threshold) and threshold > 0):
         raise InvalidDataError(f"threshold must be a positive length, got {threshold!r}")
     coarse = max(4.0 * voxel_size, threshold)
-    fine = [_Scan.build(c, voxel_size, _viewpoint(s)) for c, s in zip(clouds, scans)]
+    fine = [_Scan.build(c, voxel_size, v) for c, v in zip(clouds, shared_sensors(scans))]
     timer.lap("downsample")
 
     # Coarse to fine: pairs are found at the coarse distance, then every ICP and pose-graph
@@ -220,7 +221,7 @@ def align_scans(
         for i, j, T0 in candidates:
             if T0 is None:
                 found = register_global(
-                    fine[i].cloud, fine[j].cloud, threshold=coarse, seed=seed,
+                    fine[i].cloud, fine[j].cloud, threshold=coarse, seed=seed, precision=None,
                     source_descriptors=described[i], target_descriptors=described[j],
                 )
             else:
@@ -310,15 +311,16 @@ class _Scan:
     tree: cKDTree
 
     @classmethod
-    def build(cls, points: np.ndarray, voxel_size: float, viewpoint: np.ndarray | None = None) -> _Scan:
-        """``viewpoint``: the scan's sensor pose (4x4), kept so the features face the sensor."""
+    def build(cls, points: np.ndarray, voxel_size: float, sensor: tuple[np.ndarray, bool] | None = None) -> _Scan:
+        """``sensor``: the scan's ``(pose (4, 4), orthographic)``, kept so the features face it."""
         from ..geometry import PointCloud
 
         down, _ = voxel_down_sample(points, voxel_size)
         if len(down) < 3:
             raise DegenerateInputError(f"a scan has only {len(down)} voxels of size {voxel_size:g}", hint="use a smaller voxel_size")
         tree = cKDTree(down)
-        return cls(PointCloud(down, normals=estimate_normals(down, tree=tree), viewpoint=viewpoint), tree)
+        viewpoint, metadata = (None, {}) if sensor is None else (sensor[0], {"camera": "orthographic"} if sensor[1] else {})
+        return cls(PointCloud(down, normals=estimate_normals(down, tree=tree), viewpoint=viewpoint, metadata=metadata), tree)
 
     @property
     def points(self) -> np.ndarray:
@@ -485,16 +487,6 @@ def _check_scans(scans) -> list[np.ndarray]:
         check_finite(pts, f"scan {k}")
         out.append(pts)
     return out
-
-
-def _viewpoint(scan) -> np.ndarray | None:
-    """The sensor pose of a PointCloud scan, or None: arrays and meshes carry none, and an
-    orthographic scanner (parallel rays along its -z) has no sensor position to face."""
-    from ..geometry import PointCloud
-
-    if not isinstance(scan, PointCloud) or scan.is_orthographic:
-        return None
-    return scan.viewpoint
 
 
 def _median_spacing(clouds: list[np.ndarray]) -> float:
