@@ -7,8 +7,9 @@ Run: ``.venv/bin/python -m benchmarks.bench_align_views [--trials 200] [--models
 Models: the Stanford bunny (``bun_zipper``), the Georgia Tech horse, Igea and the Stanford
 dragon (``dragon_small``) from ``../shared/data``, and models no tuning of the registration used
 ("unseen", from :mod:`scanmesh.synthetic`): the default :class:`~scanmesh.synthetic.Blob`, a thin
-elongated blob (other bumps, stretched 2.5 x 1 x 0.4) and a warped torus (genus 1, its rotational
-symmetry broken by a smooth displacement). Vertex normals: area-weighted, from the faces.
+elongated blob (other bumps, stretched 2.5 x 1 x 0.4), a warped torus (genus 1, its rotational
+symmetry broken by a smooth displacement) and a "rock" (a blob with 24 random lobes and dents).
+Vertex normals: area-weighted, from the faces.
 
 Trial ``k`` (seed ``k``, requested overlap ``0.3, 0.4, 0.5, 0.6, 0.7`` in turn) makes one
 :func:`scanmesh.synthetic.view_pair` with ``np.random.default_rng(k)``: two views of the model
@@ -38,6 +39,10 @@ distance between where ``T`` and the truth put the source's centroid. Success: r
 "ICP from truth" is ``scanmesh.alignment.align(source, target, init=truth)`` (its defaults,
 point-to-plane), where a local refinement settles when started at the answer: what the
 refinement stage itself can reach, whatever the global stage does. Neither is timed.
+Failures are "near" (rotation under ``NEAR_DEGREES``: the right pose, not precise enough) or
+"wrong" poses; a wrong pose "out-fits the truth" when the share of its transformed source points
+within ``FIT_SPACINGS`` model spacings of a target point is at least the truth's: the views are
+then ambiguous (another pose explains them as well as the truth), not a search miss.
 The first call of each pipeline (numba cache load or compile; Open3D's import) is timed on
 its own before the trials and left out of them.
 """
@@ -71,6 +76,10 @@ GOAL_MEDIAN = 0.02
 #: register_global's default voxel (VOXEL_FRACTION) as a share of the target's diagonal; Open3D gets the same.
 VOXEL_FRACTION = 1.0 / 50.0
 FAILING_SEEDS_SHOWN = 10
+#: Fitness for telling ambiguous views from search misses: share of source points within this many model spacings.
+FIT_SPACINGS = 2.0
+#: A failure with a rotation error under this many degrees is "near" the truth; above, a wrong pose.
+NEAR_DEGREES = 1.0
 
 
 # --- models: name -> (vertices, faces) ------------------------------------------------------
@@ -110,6 +119,16 @@ def _long_blob():
     return mesh.vertices * np.array([2.5, 1.0, 0.4]), mesh.faces
 
 
+def _rock():
+    from scanmesh import synthetic
+
+    g = np.random.default_rng(2024)  # a fixed shape, not a trial seed
+    bumps = [(tuple(g.normal(size=3)), float(g.uniform(0.10, 0.35)), float(g.uniform(8.0, 40.0))) for _ in range(16)]
+    bumps += [(tuple(g.normal(size=3)), float(g.uniform(-0.11, -0.05)), float(g.uniform(8.0, 40.0))) for _ in range(8)]
+    mesh = synthetic.Blob(bumps=bumps).truth_mesh(200)
+    return mesh.vertices, mesh.faces
+
+
 def _warped_torus():
     from scanmesh import synthetic
 
@@ -129,6 +148,7 @@ MODELS = {
     "blob": (_blob, False),
     "long_blob": (_long_blob, False),
     "warped_torus": (_warped_torus, False),
+    "rock": (_rock, False),
 }
 
 
@@ -196,6 +216,8 @@ def _prepare(name):
 
 
 def _trial(model, seen, vertices, normals, spacing, k, noise_kind, pipelines):
+    from scipy.spatial import cKDTree
+
     from scanmesh import synthetic
     from scanmesh.alignment import align
 
@@ -203,6 +225,13 @@ def _trial(model, seen, vertices, normals, spacing, k, noise_kind, pipelines):
     pair = synthetic.view_pair(vertices, normals, request, np.random.default_rng(k), noise_kind=noise_kind, spacing=spacing)
     floor_rot, floor_shift = synthetic.oracle_floor(pair)
     icp_rot, icp_shift = synthetic.registration_error(align(pair.source, pair.target, init=pair.truth).transform, pair.truth, pair.source)
+    tree = cKDTree(pair.target)
+
+    def fitness(T):
+        d, _ = tree.query(pair.source @ T[:3, :3].T + T[:3, 3], distance_upper_bound=FIT_SPACINGS * spacing)
+        return float(np.isfinite(d).mean())
+
+    truth_fit = fitness(pair.truth)
     order = list(pipelines.items()) if k % 2 == 0 else list(pipelines.items())[::-1]
     rows = []
     for method, fn in order:
@@ -213,6 +242,7 @@ def _trial(model, seen, vertices, normals, spacing, k, noise_kind, pipelines):
             "overlap": pair.overlap, "source_points": len(pair.source), "target_points": len(pair.target),
             "method": method, "rotation_deg": rot, "translation": shift, "translation_per_diagonal": shift / pair.diagonal,
             "success": bool(rot < GOAL_DEGREES and shift < GOAL_DIAGONAL * pair.diagonal), "seconds": seconds,
+            "fitness": fitness(T), "truth_fitness": truth_fit,
             "floor_rotation_deg": floor_rot, "floor_translation_per_diagonal": floor_shift / pair.diagonal,
             "truth_icp_rotation_deg": icp_rot, "truth_icp_translation_per_diagonal": icp_shift / pair.diagonal,
             "truth_icp_success": bool(icp_rot < GOAL_DEGREES and icp_shift < GOAL_DIAGONAL * pair.diagonal),
@@ -287,7 +317,10 @@ def _failing(rows, methods) -> str:
         bad = [r for r in rows if r["method"] == m and not r["success"]]
         shown = ", ".join(f"{r['seed']} ({r['overlap_requested']:.1f}: {r['rotation_deg']:.3g} deg)" for r in bad[:FAILING_SEEDS_SHOWN])
         more = f", … {len(bad) - FAILING_SEEDS_SHOWN} more" if len(bad) > FAILING_SEEDS_SHOWN else ""
-        out.append(f"- {m}: {len(bad)} failing seeds" + (f": {shown}{more}" if bad else ""))
+        wrong = [r for r in bad if r["rotation_deg"] >= NEAR_DEGREES]
+        ambiguous = sum(r["fitness"] >= r["truth_fitness"] for r in wrong)
+        split = f" ({len(bad) - len(wrong)} near, {len(wrong)} wrong poses of which {ambiguous} out-fit the truth)"
+        out.append(f"- {m}: {len(bad)} failing seeds" + (f"{split}: {shown}{more}" if bad else ""))
     return "\n".join(out)
 
 
@@ -295,6 +328,7 @@ def _summary(rows, methods, models) -> str:
     head = ["models", "trials at >= 0.4"]
     for m in methods:
         head += [f"{m} success", f"{m} median rot (deg)"]
+    head += [f"{m} failures: near / wrong / wrong out-fitting the truth" for m in methods]
     head += ["floor median rot (deg)", "ICP from truth success", "ICP from truth median rot (deg)", "goal (>= 99%, median < 0.02 deg) met by"]
     lines = ["| " + " | ".join(head) + " |", "|---|" + "---:|" * (len(head) - 1)]
     seen = [n for n in models if MODELS[n][1]]
@@ -313,6 +347,10 @@ def _summary(rows, methods, models) -> str:
             cells += [f"{rate:.1%}", f"{median:.4f}"]
             if rate >= GOAL_RATE and median < GOAL_MEDIAN:
                 met.append(m)
+        for m in methods:
+            bad = [r for r in by[m] if not r["success"]]
+            wrong = [r for r in bad if r["rotation_deg"] >= NEAR_DEGREES]
+            cells.append(f"{len(bad) - len(wrong)} / {len(wrong)} / {sum(r['fitness'] >= r['truth_fitness'] for r in wrong)}")
         first = by[methods[0]]
         cells += [f"{_median([r['floor_rotation_deg'] for r in first]):.4f}", f"{sum(r['truth_icp_success'] for r in first) / len(first):.1%}"]
         cells += [f"{_median([r['truth_icp_rotation_deg'] for r in first]):.4f}", ", ".join(met) or "none"]
