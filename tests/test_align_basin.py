@@ -47,11 +47,13 @@ def test_icp_from_the_identity_on_scans_40_degrees_apart_warns(shared_data):
     assert align(source, target, verify=False).warning == ""
 
 
-def test_no_warning_when_the_start_is_in_the_basin():
-    shape = synthetic.Blob()
-    scans = synthetic.scan_around(shape, n_views=4, noise=0.002, seed=0)
-    src, tgt = scans[0].world_points(), scans[1].world_points()
-    result = align(src, tgt)  # views of the same frame: the identity is the answer
+def test_no_warning_when_the_start_is_in_the_basin(shared_data):
+    scans = shared_data / "bunny" / "scans"
+    conf = scanmesh.read_conf(scans / "bun.conf")
+    truth = invert_rigid(conf.scans["bun000.ply"]) @ conf.scans["bun045.ply"]
+    src = apply_transform(scanmesh.read(scans / "bun045.ply").points, truth)  # posed: the identity is near the answer
+    tgt = scanmesh.read(scans / "bun000.ply").points
+    result = align(src, tgt)
     assert result.warning == ""
     assert result.moved_degrees < 0.5
     given = align(src, tgt, init=np.eye(4))  # a given init is trusted unless verify=True

@@ -68,6 +68,16 @@ MIN_MUTUAL = 30
 #: source points saved ~10% of bun045 -> bun000 but left 15 of the 23 bunny pairs within
 #: 0.1 deg / 0.1 mm of the ICP-from-conf floor instead of 21 with 3000 (measured 2026-12-15).
 REFINE_SAMPLE = 1500
+#: RANSAC keeps the HYPOTHESES best mutually distinct poses (rotations more than
+#: DISTINCT_DEGREES apart, or the source's centroid put more than DISTINCT_VOXELS voxels
+#: apart); those with at least ALTERNATIVE_SHARE of the best one's inliers are each refined
+#: on the down-sampled sets and the best fit wins. Of the wrong poses in 100 seeded trials
+#: per model of bare partial views (bench_align_views), none fitted better than the truth
+#: on the bunny, horse, Igea and dragon: RANSAC's best was a near-symmetric match.
+HYPOTHESES = 4
+DISTINCT_DEGREES = 10.0
+DISTINCT_VOXELS = 3.0
+ALTERNATIVE_SHARE = 0.25
 #: ICP ``tolerance`` of the refinement on the down-sampled sets (it only has to bring the
 #: pose within reach of the last stage: 1% of its threshold, 0.1 mm on the bunny) and of the
 #: last stage (0.4% of its threshold: 20 um on the bunny, a fifth of the 0.1 mm to which
@@ -192,10 +202,11 @@ def register_global(
         src_d, src, src_tree, tgt, tgt_normals, fine_tree, threshold = pending.result()
     src_ds, src_n, tgt_ds, tgt_n = src_d.points, src_d.normals, tgt_d.points, tgt_d.normals
     corr_s, corr_t = _match(src_d, tgt_d)
-    T = np.eye(4)
-    draws, inliers = 0, 0
+    poses = np.zeros((HYPOTHESES, 4, 4))
+    counts = np.zeros(HYPOTHESES, np.int64)
+    draws = 0
     if len(corr_s) >= 3:
-        draws, inliers = _ransac(
+        draws = _ransac(
             src_ds[corr_s],
             tgt_ds[corr_t],
             src_n[corr_s],
@@ -205,21 +216,32 @@ def register_global(
             confidence,
             EDGE_RATIO,
             seed,
-            T,
+            math.cos(math.radians(DISTINCT_DEGREES)),
+            DISTINCT_VOXELS * voxel_size,
+            poses,
+            counts,
         )
     method = "fpfh_ransac" if refine is None else f"fpfh_ransac+{refine}"
-    if inliers < 3:
-        return _failed(T, draws, method, start, f"global registration failed: no consistent feature matches ({len(corr_s)} matches)")
+    if counts[0] < 3:
+        return _failed(np.eye(4), draws, method, start, f"global registration failed: no consistent feature matches ({len(corr_s)} matches)")
+    T = poses[0]
 
     n_iter = draws
     converged = True
     result = None
     if refine is not None:
         coarse_target = PointCloud(tgt_ds, normals=tgt_n)
-        result = align(
-            src_ds, coarse_target, init=T, method=refine, threshold=COARSE_THRESHOLD * voxel_size, max_iterations=30, tolerance=COARSE_TOLERANCE
-        )
-        n_iter += result.n_iter
+        # RANSAC's best pose and every distinct runner-up with at least ALTERNATIVE_SHARE of
+        # its inliers are refined on the down-sampled sets; the one that fits best goes on
+        result = None
+        for h in np.flatnonzero(counts >= max(3, ALTERNATIVE_SHARE * counts[0])):
+            found = align(
+                src_ds, coarse_target, init=poses[h], method=refine, threshold=COARSE_THRESHOLD * voxel_size, max_iterations=30,
+                tolerance=COARSE_TOLERANCE,
+            )
+            n_iter += found.n_iter
+            if result is None or found.fitness > result.fitness:
+                result = found
         if refine == "point_to_plane":
             result = _last_stage(src, tgt, tgt_normals, result.transform, threshold, src_tree, fine_tree, seed, precision)
         else:
@@ -388,19 +410,27 @@ def _count_inliers(ps, pt, ns, nt, T, eps2, mask):
 
 
 @njit(cache=True)
-def _ransac(ps, pt, ns, nt, eps, max_draws, confidence, edge_ratio, seed, out):
-    """Best pose (written into ``out``) over random 3-match draws from the matched points
-    ``ps``, ``pt`` with oriented normals ``ns``, ``nt`` (all (m, 3)); returns (draws, inliers)."""
+def _ransac(ps, pt, ns, nt, eps, max_draws, confidence, edge_ratio, seed, distinct_cos, distinct_shift, poses, counts):
+    """The best mutually distinct poses over random 3-match draws from the matched points
+    ``ps``, ``pt`` with oriented normals ``ns``, ``nt`` (all (m, 3)): written into ``poses
+    (K, 4, 4)``, their inlier counts into ``counts (K,)`` (zeroed; best first), each re-fitted
+    to its inliers. Two poses are the same when their rotations differ by an angle whose
+    cosine is above ``distinct_cos`` and they put the centroid of ``ps`` within
+    ``distinct_shift`` of each other. Stops after ``max_draws`` draws or once ``confidence``
+    is reached for the best inlier ratio; returns the draws made."""
     np.random.seed(seed)
     m = ps.shape[0]
+    K = counts.shape[0]
     eps2 = eps * eps
-    best = 0
     needed = max_draws
     mask = np.zeros(m, np.bool_)
-    best_mask = np.zeros(m, np.bool_)
     T = np.eye(4)
     tri_s = np.empty((3, 3))
     tri_t = np.empty((3, 3))
+    c = np.zeros(3)
+    for i in range(m):
+        for a in range(3):
+            c[a] += ps[i, a] / m
     draws = 0
     while draws < min(max_draws, needed):
         draws += 1
@@ -416,20 +446,66 @@ def _ransac(ps, pt, ns, nt, eps, max_draws, confidence, edge_ratio, seed, out):
             tri_t[0, a], tri_t[1, a], tri_t[2, a] = pt[i, a], pt[j, a], pt[k, a]
         kabsch_kernel(tri_s, tri_t, T)
         count = _count_inliers(ps, pt, ns, nt, T, eps2, mask)
-        if count > best:
-            best = count
-            best_mask[:] = mask
-            w = best / m
+        if count <= counts[K - 1]:
+            continue
+        if _keep_best(poses, counts, T, count, c, distinct_cos, distinct_shift) == 0:
+            w = counts[0] / m
             fail = 1.0 - w * w * w
             needed = max_draws if fail >= 1.0 else (0 if fail <= 0.0 else math.ceil(math.log(1.0 - confidence) / math.log(fail)))
-    if best >= 3:
-        # re-fit to the inliers, twice (each fit can gather a few more)
-        for _ in range(2):
-            kabsch_kernel(ps[best_mask], pt[best_mask], out)
-            count = _count_inliers(ps, pt, ns, nt, out, eps2, mask)
-            if count < best:
-                break
-            best = count
-            best_mask[:] = mask
-        kabsch_kernel(ps[best_mask], pt[best_mask], out)
-    return draws, best
+    for h in range(K):
+        if counts[h] >= 3:
+            counts[h] = _refit(ps, pt, ns, nt, poses[h], eps2, mask)
+    return draws
+
+
+@njit(cache=True)
+def _keep_best(poses, counts, T, count, c, distinct_cos, distinct_shift):
+    """Puts ``T`` with ``count`` inliers among the kept poses (best first) unless a kept pose
+    the same as it (see :func:`_ransac`) has as many; returns its slot, -1 when not kept."""
+    K = counts.shape[0]
+    slot = K - 1
+    for h in range(K):
+        if counts[h] == 0:
+            continue
+        trace = 0.0
+        shift2 = 0.0
+        for a in range(3):
+            for b in range(3):
+                trace += poses[h, a, b] * T[a, b]
+            d = poses[h, a, 3] - T[a, 3]
+            for b in range(3):
+                d += (poses[h, a, b] - T[a, b]) * c[b]
+            shift2 += d * d
+        if (trace - 1.0) / 2.0 > distinct_cos and shift2 < distinct_shift * distinct_shift:
+            if count <= counts[h]:
+                return -1
+            slot = h
+            break
+    if slot == K - 1 and count <= counts[K - 1]:
+        return -1
+    # move the worse ones down, then place T
+    while slot > 0 and counts[slot - 1] < count:
+        poses[slot] = poses[slot - 1]
+        counts[slot] = counts[slot - 1]
+        slot -= 1
+    poses[slot] = T
+    counts[slot] = count
+    return slot
+
+
+@njit(cache=True)
+def _refit(ps, pt, ns, nt, T, eps2, mask):
+    """Re-fits ``T`` (in place) to its inliers, twice (each fit can gather a few more);
+    returns the inlier count of the final pose's fit."""
+    best = _count_inliers(ps, pt, ns, nt, T, eps2, mask)
+    best_mask = mask.copy()
+    trial = np.empty((4, 4))
+    for _ in range(2):
+        kabsch_kernel(ps[best_mask], pt[best_mask], trial)
+        count = _count_inliers(ps, pt, ns, nt, trial, eps2, mask)
+        if count < best:
+            break
+        best = count
+        best_mask[:] = mask
+    kabsch_kernel(ps[best_mask], pt[best_mask], T)
+    return _count_inliers(ps, pt, ns, nt, T, eps2, mask)
