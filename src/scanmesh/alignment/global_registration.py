@@ -78,6 +78,9 @@ HYPOTHESES = 4
 DISTINCT_DEGREES = 10.0
 DISTINCT_VOXELS = 3.0
 ALTERNATIVE_SHARE = 0.25
+#: ... and judged by the share of a sample of the full source within JUDGE_SHARE x the last
+#: stage's threshold (2.5 spacings by default) of the full target.
+JUDGE_SHARE = 0.25
 #: ICP ``tolerance`` of the refinement on the down-sampled sets (it only has to bring the
 #: pose within reach of the last stage: 1% of its threshold, 0.1 mm on the bunny) and of the
 #: last stage (0.4% of its threshold: 20 um on the bunny, a fifth of the 0.1 mm to which
@@ -233,15 +236,18 @@ def register_global(
         coarse_target = PointCloud(tgt_ds, normals=tgt_n)
         # RANSAC's best pose and every distinct runner-up with at least ALTERNATIVE_SHARE of
         # its inliers are refined on the down-sampled sets; the one that fits best goes on
-        result = None
-        for h in np.flatnonzero(counts >= max(3, ALTERNATIVE_SHARE * counts[0])):
+        result, best = None, -1.0
+        candidates = np.flatnonzero(counts >= max(3, ALTERNATIVE_SHARE * counts[0]))
+        probe = src[_sample(len(src), REFINE_SAMPLE, seed)] if len(candidates) > 1 else None
+        for h in candidates:
             found = align(
                 src_ds, coarse_target, init=poses[h], method=refine, threshold=COARSE_THRESHOLD * voxel_size, max_iterations=30,
                 tolerance=COARSE_TOLERANCE,
             )
             n_iter += found.n_iter
-            if result is None or found.fitness > result.fitness:
-                result = found
+            score = 0.0 if probe is None else _share_within(probe, found.transform, fine_tree, JUDGE_SHARE * threshold)
+            if score > best:
+                result, best = found, score
         if refine == "point_to_plane":
             result = _last_stage(src, tgt, tgt_normals, result.transform, threshold, src_tree, fine_tree, seed, precision)
         else:
@@ -326,6 +332,12 @@ def _plane_projections(points: np.ndarray, tree: cKDTree) -> tuple[np.ndarray, n
     normals = pca_normals(points, nbr)
     offset = np.einsum("ij,ij->i", points - points[nbr].mean(axis=1), normals)
     return points - offset[:, None] * normals, normals
+
+
+def _share_within(points: np.ndarray, T: np.ndarray, tree: cKDTree, distance: float) -> float:
+    """Share of ``points (m, 3)`` moved by ``T`` with a point of ``tree`` within ``distance``."""
+    d, _ = tree.query(points @ T[:3, :3].T + T[:3, 3], distance_upper_bound=distance, workers=query_workers(len(points)))
+    return float(np.isfinite(d).mean())
 
 
 def _check_voxel_size(voxel_size) -> float:
