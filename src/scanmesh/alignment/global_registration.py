@@ -236,18 +236,21 @@ def register_global(
         coarse_target = PointCloud(tgt_ds, normals=tgt_n)
         # RANSAC's best pose and every distinct runner-up with at least ALTERNATIVE_SHARE of
         # its inliers are refined on the down-sampled sets; the one that fits best goes on
-        result, best = None, -1.0
-        candidates = np.flatnonzero(counts >= max(3, ALTERNATIVE_SHARE * counts[0]))
-        probe = src[_sample(len(src), REFINE_SAMPLE, seed)] if len(candidates) > 1 else None
-        for h in candidates:
+        refined = []
+        for h in np.flatnonzero(counts >= max(3, ALTERNATIVE_SHARE * counts[0])):
             found = align(
                 src_ds, coarse_target, init=poses[h], method=refine, threshold=COARSE_THRESHOLD * voxel_size, max_iterations=30,
                 tolerance=COARSE_TOLERANCE,
             )
             n_iter += found.n_iter
-            score = 0.0 if probe is None else _share_within(probe, found.transform, fine_tree, JUDGE_SHARE * threshold)
-            if score > best:
-                result, best = found, score
+            # poses that ICP brought together are one candidate: the better-ranked one
+            if not any(_same_pose(found.transform, other.transform, src_ds, DISTINCT_VOXELS * voxel_size) for other in refined):
+                refined.append(found)
+        result = refined[0]
+        if len(refined) > 1:
+            probe = src[_sample(len(src), REFINE_SAMPLE, seed)]
+            scores = [_share_within(probe, r.transform, fine_tree, JUDGE_SHARE * threshold) for r in refined]
+            result = refined[int(np.argmax(scores))]
         if refine == "point_to_plane":
             result = _last_stage(src, tgt, tgt_normals, result.transform, threshold, src_tree, fine_tree, seed, precision)
         else:
@@ -332,6 +335,13 @@ def _plane_projections(points: np.ndarray, tree: cKDTree) -> tuple[np.ndarray, n
     normals = pca_normals(points, nbr)
     offset = np.einsum("ij,ij->i", points - points[nbr].mean(axis=1), normals)
     return points - offset[:, None] * normals, normals
+
+
+def _same_pose(A: np.ndarray, B: np.ndarray, points: np.ndarray, shift: float) -> bool:
+    """Whether poses ``A`` and ``B`` differ by at most :data:`DISTINCT_DEGREES` and put the
+    centroid of ``points`` within ``shift`` of each other (RANSAC's rule for one pose)."""
+    degrees, distance = pose_change(A, B, points)
+    return degrees <= DISTINCT_DEGREES and distance <= shift
 
 
 def _share_within(points: np.ndarray, T: np.ndarray, tree: cKDTree, distance: float) -> float:
