@@ -196,13 +196,16 @@ def register_global(
     if any(d.voxel_size != voxel_size for d in given):
         raise ValueError(f"descriptors made at voxel_size {[d.voxel_size for d in given]} given for voxel_size {voxel_size}")
     with ThreadPoolExecutor(1) as pool:
-        # the source's descriptors and the target's tree for the last stage do not depend on
-        # the target's descriptors, and their kernels release the GIL: they are made on a
-        # second thread (a second core, when one is free)
+        # each cloud's descriptors, distinct points, tree and spacing do not depend on the other
+        # cloud's, and their kernels release the GIL: the source's are made on a second thread
+        # (a second core, when one is free) while the target's are made on this one
         sensors = shared_sensors([source, target])
-        pending = pool.submit(_source_side, src, sensors[0], voxel_size, source_descriptors, tgt, tgt_normals, refine, threshold)
-        tgt_d = _descriptors(tgt, sensors[1], voxel_size) if target_descriptors is None else target_descriptors
-        src_d, src, src_tree, tgt, tgt_normals, fine_tree, threshold = pending.result()
+        pending = pool.submit(_one_side, src, sensors[0], voxel_size, source_descriptors, None, refine)
+        tgt_d, tgt, tgt_normals, fine_tree, tgt_spacing = _one_side(tgt, sensors[1], voxel_size, target_descriptors, tgt_normals, refine)
+        src_d, src, _, src_tree, src_spacing = pending.result()
+    if refine is not None and threshold is None:
+        # from the spacing of whichever cloud gives the smaller: the same in both directions
+        threshold = min(src_spacing, tgt_spacing)
     src_ds, src_n, tgt_ds, tgt_n = src_d.points, src_d.normals, tgt_d.points, tgt_d.normals
     corr_s, corr_t = _match(src_d, tgt_d)
     poses = np.zeros((HYPOTHESES, 4, 4))
@@ -289,21 +292,16 @@ def register_global(
     )
 
 
-def _source_side(src, sensor, voxel_size, descriptors, tgt, tgt_normals, refine, threshold):
-    """(the source's descriptors, unless given; both clouds' distinct points (the target's
-    with its normals) and their :func:`point_tree`, for the last refinement stage; that stage's
-    threshold, by default :func:`align`'s from the spacing of whichever cloud gives the
-    smaller one, so that it is the same in both directions; None for trees and the given
-    threshold without refinement)."""
+def _one_side(points, sensor, voxel_size, descriptors, normals, refine):
+    """(a cloud's descriptors, unless given; for the last refinement stage its distinct
+    points, their normals (from ``normals``) and :func:`point_tree`, and :func:`align`'s
+    default threshold from their spacing; the inputs, None and NaN without refinement)."""
     if descriptors is None:
-        descriptors = _descriptors(src, sensor, voxel_size)
+        descriptors = _descriptors(points, sensor, voxel_size)
     if refine is None:
-        return descriptors, src, None, tgt, tgt_normals, None, threshold
-    src, _, src_tree = distinct_target(src, None, None)
-    tgt, tgt_normals, tgt_tree = distinct_target(tgt, tgt_normals, None)
-    if threshold is None:
-        threshold = min(default_threshold(tgt, tgt_tree), default_threshold(src, src_tree))
-    return descriptors, src, src_tree, tgt, tgt_normals, tgt_tree, threshold
+        return descriptors, points, normals, None, float("nan")
+    points, normals, tree = distinct_target(points, normals, None)
+    return descriptors, points, normals, tree, default_threshold(points, tree)
 
 
 def _last_stage(src, tgt, tgt_normals, T, threshold, src_tree, tgt_tree, seed, precision) -> Alignment:
