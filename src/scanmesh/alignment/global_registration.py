@@ -1,15 +1,16 @@
 """Global registration without an initial pose: FPFH features, RANSAC, then ICP.
 
 Both point sets are voxel down-sampled, given normals (PCA, oriented towards the
-sensor) and FPFH descriptors (:mod:`.features`). Descriptors are matched in feature
-space (cKDTree), keeping mutual nearest neighbours. RANSAC draws three matches,
-rejects the draw unless the three pairwise distances agree between the two sides
-(edge-length pre-check), solves the pose by Kabsch and counts the matches it brings
-within the inlier distance with their oriented normals agreeing; the best pose is
-re-fitted to its inliers and refined by ICP, first on the down-sampled sets, then with
-a fixed sample of the source against the full target. The source's descriptors and the
-target's k-d tree for that last stage are made on a second thread while the target's
-descriptors are made (the kernels release the GIL); the result does not depend on it.
+sensors when both have one, else along their neighbour graph) and FPFH descriptors
+(:mod:`.features`). Descriptors are matched in feature space (cKDTree), keeping mutual
+nearest neighbours. RANSAC draws three matches, rejects the draw unless the three
+pairwise distances agree between the two sides (edge-length pre-check), solves the pose
+by Kabsch and counts the matches it brings within the inlier distance with their
+oriented normals agreeing; it keeps the best few distinct poses, each re-fitted to its
+inliers. Those are refined by ICP on the down-sampled sets and the one that fits the
+full clouds best goes on to a two-way ICP of fixed samples of both full clouds
+(:mod:`.two_way`). Each cloud's descriptors, distinct points and k-d tree are made on
+their own thread (the kernels release the GIL); the result does not depend on it.
 
 The down-sampled points, normals and descriptors of a cloud (:class:`Descriptors`,
 from :func:`describe`) can be computed once and given to every registration of that
@@ -156,12 +157,17 @@ def register_global(
     voxel down-sampled at ``voxel_size`` (default :data:`VOXEL_FRACTION` x the target's
     bounding-box diagonal); normals (k=16 PCA) are turned towards the cloud's
     ``viewpoint`` when both clouds have one, else made consistent along their neighbour
-    graph and turned outward (a rule that moves with the points); FPFH descriptors use a radius of :data:`FEATURE_RADIUS` voxels.
+    graph and turned outward (a rule that moves with the points); FPFH descriptors use a
+    radius of :data:`FEATURE_RADIUS` voxels.
     RANSAC (``seed`` fixes the draws, so the result is deterministic) stops after
     ``max_ransac_iterations`` draws or once ``confidence`` is reached for the best
     inlier ratio so far; inliers lie within :data:`INLIER_DISTANCE` voxels, their
-    normals within :data:`NORMAL_AGREEMENT` degrees.
-    ``refine``: the ICP method for the refinement (None: RANSAC's pose re-fitted to its
+    normals within :data:`NORMAL_AGREEMENT` degrees. It keeps its :data:`HYPOTHESES` best
+    distinct poses; with refinement, each with at least :data:`ALTERNATIVE_SHARE` of the
+    best one's inliers is refined on the down-sampled sets and the one that brings most of
+    a sample of the full source within :data:`JUDGE_SHARE` x ``threshold`` of the full
+    target goes on.
+    ``refine``: the ICP method for the refinement (None: RANSAC's best pose re-fitted to its
     inliers only). Refinement runs on the down-sampled sets (threshold
     :data:`COARSE_THRESHOLD` voxels, ICP tolerance :data:`COARSE_TOLERANCE`), then against the
     full clouds with ``threshold`` (default: :func:`align`'s, from the spacing of whichever
@@ -169,8 +175,9 @@ def register_global(
     (:func:`.two_way.refine_two_way`, :data:`REFINE_SAMPLE` points of each cloud, so that
     registering B onto A gives the inverse of A onto B), enlarged and denoised once when
     its ``uncertainty`` misses ``precision`` x the larger bounding-box diagonal (None: never,
-    for a result that is refined further anyway); point-to-point
-    one way. ``fitness``/``inlier_rmse`` are those of the last stage.
+    for a result that is refined further anyway); point-to-point one way.
+    ``fitness``/``inlier_rmse``/``uncertainty`` are those of the last stage;
+    ``moved_degrees``/``moved_distance`` measure the result from the identity.
     When the fitness is below ``min_fitness`` the result has ``degenerate=True`` and a
     ``degenerate_reason`` saying the registration failed (no exception is raised).
     ``source_descriptors``, ``target_descriptors``: :func:`describe` of ``source`` /
