@@ -38,6 +38,7 @@ from .icp import (
     default_threshold,
     distinct_target,
     evaluate,
+    fixed_sample,
     kabsch_kernel,
     point_tree,
     pose_change,
@@ -258,13 +259,13 @@ def register_global(
                 refined.append(found)
         result = refined[0]
         if len(refined) > 1:
-            probe = src[_sample(len(src), REFINE_SAMPLE, seed)]
+            probe = src[fixed_sample(len(src), REFINE_SAMPLE, seed)]
             scores = [_share_within(probe, r.transform, fine_tree, JUDGE_SHARE * threshold) for r in refined]
             result = refined[int(np.argmax(scores))]
         if refine == "point_to_plane":
             result = _last_stage(src, tgt, tgt_normals, result.transform, threshold, src_tree, fine_tree, seed, precision)
         else:
-            sample = _sample(len(src), 2 * REFINE_SAMPLE, seed)
+            sample = fixed_sample(len(src), 2 * REFINE_SAMPLE, seed)
             fine_target = tgt if tgt_normals is None else PointCloud(tgt, normals=tgt_normals)
             result = align(
                 src[sample], fine_target, init=result.transform, method=refine, threshold=threshold, max_iterations=30,
@@ -390,12 +391,6 @@ def _match(src: Descriptors, tgt: Descriptors):
     if len(mutual) < MIN_MUTUAL:
         mutual = np.arange(len(src_f))
     return mutual.astype(np.int64), fwd[mutual].astype(np.int64)
-
-
-def _sample(n, m, seed):
-    if n <= m:
-        return np.arange(n)
-    return np.sort(np.random.default_rng(seed).choice(n, m, replace=False))
 
 
 def _failed(T, n_iter, method, start, reason):

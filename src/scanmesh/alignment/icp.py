@@ -25,7 +25,7 @@ from ..distinct import distinct_points, nearest_distinct_distances
 from ..errors import DegenerateInputError
 from ..geometry import Mesh, PointCloud, check_finite, real_points
 from ..normals import pca_normals
-from ..transforms import is_rotation
+from ..transforms import is_rotation, rotation_angle_deg
 from .result import Alignment
 from .voxel import box_diagonal, voxel_down_sample
 
@@ -182,7 +182,7 @@ def align(
         fitness, rmse, system = _evaluate_level(level, T, trim)
     degenerate, reason = _degeneracy(system, level, T, trim)
     moved_degrees, moved_distance = pose_change(start_pose, T, src)
-    warning = _basin_warning(source, target, level, T, fitness) if verify else ""
+    warning = _basin_warning(source, target, level, T) if verify else ""
     return Alignment(
         transform=T,
         fitness=fitness,
@@ -205,8 +205,7 @@ def pose_change(before: np.ndarray, after: np.ndarray, points: np.ndarray) -> tu
     """``(degrees, distance)`` between two poses of ``points (n, 3)``: the rotation angle of
     ``after @ inverse(before)`` and how far the points' centroid moves between them."""
     c = points.mean(axis=0)
-    R = after[:3, :3] @ before[:3, :3].T
-    angle = math.degrees(math.atan2(np.linalg.norm([R[2, 1] - R[1, 2], R[0, 2] - R[2, 0], R[1, 0] - R[0, 1]]), np.trace(R) - 1.0))
+    angle = rotation_angle_deg(after[:3, :3] @ before[:3, :3].T)
     return angle, float(np.linalg.norm((after[:3, :3] - before[:3, :3]) @ c + after[:3, 3] - before[:3, 3]))
 
 
@@ -231,7 +230,7 @@ def spread(p: np.ndarray, q: np.ndarray, n: np.ndarray, H: np.ndarray) -> float:
     return math.sqrt(sigma2 * float(np.sum(1.0 / vals)))
 
 
-def _basin_warning(source, target, level: _Level, T: np.ndarray, fitness: float) -> str:
+def _basin_warning(source, target, level: _Level, T: np.ndarray) -> str:
     """The ``warning`` of :func:`align`'s verification ("" when global registration agrees,
     fails, or fits no better)."""
     from .global_registration import register_global
@@ -243,8 +242,7 @@ def _basin_warning(source, target, level: _Level, T: np.ndarray, fitness: float)
     degrees, distance = pose_change(T, G, level.source)
     if degrees <= BASIN_DEGREES and distance <= level.threshold:
         return ""
-    other, _ = _fitness(level, G)
-    ours, _ = _fitness(level, T)
+    other, ours = _fitness(level, G), _fitness(level, T)
     if other < ours + BASIN_MARGIN:
         return ""
     return (
@@ -254,9 +252,9 @@ def _basin_warning(source, target, level: _Level, T: np.ndarray, fitness: float)
     )
 
 
-def _fitness(level: _Level, T: np.ndarray) -> tuple[float, float]:
-    """(fitness, rmse) of the level's source under ``T`` at its threshold (no trimming)."""
-    return _matches(level, T, 1.0)[2:]
+def _fitness(level: _Level, T: np.ndarray) -> float:
+    """Share of the level's source within its threshold of the target under ``T``."""
+    return _matches(level, T, 1.0)[2]
 
 
 def default_threshold(target: np.ndarray, tree: cKDTree) -> float:
@@ -381,8 +379,15 @@ def distinct_target(points: np.ndarray, normals: np.ndarray | None, tree: cKDTre
 
 def _spacing_sample(points: np.ndarray) -> np.ndarray:
     """A fixed sample of at most :data:`_SPACING_SAMPLE` rows of ``points``."""
-    n = len(points)
-    return points if n <= _SPACING_SAMPLE else points[np.random.default_rng(0).choice(n, _SPACING_SAMPLE, replace=False)]
+    return points[fixed_sample(len(points), _SPACING_SAMPLE, 0)]
+
+
+def fixed_sample(n: int, size: int, seed: int) -> np.ndarray:
+    """``(min(n, size),) int64``: ascending indices of a sample of ``size`` of ``n`` rows drawn
+    with ``seed`` (all of them when ``n <= size``); the same for the same arguments."""
+    if n <= size:
+        return np.arange(n)
+    return np.sort(np.random.default_rng(seed).choice(n, size, replace=False))
 
 
 def _voxel_sizes(voxel_sizes):

@@ -17,7 +17,8 @@ from __future__ import annotations
 import numpy as np
 from scipy.spatial import cKDTree
 
-from .icp import _degeneracy, _Level, _matches, _plane_step, _plane_system, point_tree, spread
+from ..transforms import invert_rigid
+from .icp import _degeneracy, _Level, _matches, _plane_step, _plane_system, fixed_sample, point_tree, spread
 from .result import Alignment
 
 
@@ -50,8 +51,8 @@ def refine_two_way(
     ``threshold``. ``fitness`` / ``inlier_rmse``: those of the source sample onto the target
     at the final pose; ``uncertainty`` from the final two-way system.
     """
-    forward = _Level(_subset(source, sample, seed), target, target_normals, target_tree or point_tree(target), 0.0, threshold)
-    backward = _Level(_subset(target, sample, seed), source, source_normals, source_tree or point_tree(source), 0.0, threshold)
+    forward = _Level(source[fixed_sample(len(source), sample, seed)], target, target_normals, target_tree or point_tree(target), 0.0, threshold)
+    backward = _Level(target[fixed_sample(len(target), sample, seed)], source, source_normals, source_tree or point_tree(source), 0.0, threshold)
     T = np.array(init, dtype=np.float64)
     converged, n_iter = False, 0
     while n_iter < int(max_iterations):
@@ -83,22 +84,13 @@ def refine_two_way(
     )
 
 
-def _subset(points: np.ndarray, size: int, seed: int) -> np.ndarray:
-    """A fixed sample of ``size`` rows of ``points``, in their order (all when fewer)."""
-    if len(points) <= size:
-        return points
-    return points[np.sort(np.random.default_rng(seed).choice(len(points), size, replace=False))]
-
-
 def _pairs(forward: _Level, backward: _Level, T: np.ndarray, trim: float):
     """``(p, q, n)`` of both directions in the target's frame: ``p`` moves with the pose
     update (source points), ``q`` is fixed (target points), ``n`` the normal of the point
     the sample point was matched to; None with fewer than 6 pairs."""
     R, t = T[:3, :3], T[:3, 3]
     p1, j1, _, _ = _matches(forward, T, trim)
-    inverse = np.eye(4)
-    inverse[:3, :3], inverse[:3, 3] = R.T, -R.T @ t
-    q2, j2, _, _ = _matches(backward, inverse, trim)  # target sample in the source's frame
+    q2, j2, _, _ = _matches(backward, invert_rigid(T), trim)  # target sample in the source's frame
     if len(j1) + len(j2) < 6:
         return None
     p = np.concatenate([p1, backward.target[j2] @ R.T + t])
