@@ -19,6 +19,8 @@ __version__ = "0.1.0"
 _EXPORTS = {
     "read": "scanmesh.io.registry:read",
     "write": "scanmesh.io.registry:write",
+    "read_scans": "scanmesh.io.registry:read_scans",
+    "write_scans": "scanmesh.io.registry:write_scans",
     "PointCloud": "scanmesh.geometry:PointCloud",
     "Mesh": "scanmesh.geometry:Mesh",
     "ScanmeshError": "scanmesh.errors:ScanmeshError",
@@ -84,6 +86,7 @@ __all__ = [
     "quality",
     "read",
     "read_conf",
+    "read_scans",
     "reconstruct",
     "register_global",
     "render",
@@ -92,6 +95,7 @@ __all__ = [
     "voronoi",
     "write",
     "write_conf",
+    "write_scans",
 ]
 
 

@@ -65,3 +65,55 @@ def read_input(args, path: str):
     from ..io import read
 
     return read(path, drop_invalid=getattr(args, "drop_invalid", False))
+
+
+def read_scan_inputs(args, paths: list[str], *, apply_pose: bool = True) -> list[tuple[str, object]]:
+    """Every scan of ``paths`` with its label, in order: ``(label, PointCloud or Mesh)``.
+
+    A file holding one scan is labelled by its file name; scan ``k`` of a file holding
+    several (E57) by ``NAME[k]``, the name a .conf gives it. ``apply_pose=False`` keeps
+    E57 scans in their scanner's frame (the pose in ``metadata["pose"]``).
+    """
+    from ..io.registry import extension, read_scans
+
+    out = []
+    for path in paths:
+        options = {"drop_invalid": getattr(args, "drop_invalid", False)}
+        if extension(path) == ".e57":
+            options["apply_pose"] = apply_pose
+        scans = read_scans(path, **options)
+        name = Path(path).name
+        out += [(name if len(scans) == 1 else f"{name}[{k}]", scan) for k, scan in enumerate(scans)]
+    return out
+
+
+def file_poses(scans):
+    """The ``(n, 4, 4)`` poses the files gave ``scans`` (E57 read with ``apply_pose=False``), or None
+    when any scan has none."""
+    import numpy as np
+
+    poses = [scan.metadata.get("pose") if scan.metadata.get("pose_applied") is False else None for scan in scans]
+    return None if any(p is None for p in poses) else np.array(poses)
+
+
+def concatenated(scans):
+    """Point clouds joined into one (in their common frame): points, and the colours,
+    normals and attributes every scan has; grids and viewpoints, which belong to one scan, are dropped."""
+    import numpy as np
+
+    from ..geometry import PointCloud
+
+    if len(scans) == 1:
+        return scans[0]
+    joined = lambda arrays: None if any(a is None for a in arrays) else np.concatenate(arrays)  # noqa: E731
+    colours = [s.colors for s in scans]
+    if any(c is not None and c.shape[1] != colours[0].shape[1] for c in colours if colours[0] is not None):
+        colours = [None]
+    shared = set.intersection(*(set(s.attributes) for s in scans))
+    return PointCloud(
+        np.concatenate([s.points for s in scans]),
+        normals=joined([s.normals for s in scans]),
+        colors=joined(colours),
+        attributes={k: np.concatenate([s.attributes[k] for s in scans]) for k in sorted(shared)},
+        metadata={"format": scans[0].metadata.get("format"), "scans": len(scans)},
+    )

@@ -1,4 +1,9 @@
-"""``scanmesh convert IN OUT``: read any supported format, write another."""
+"""``scanmesh convert IN OUT``: read any supported format, write another.
+
+A file holding several scans (E57) is converted whole: to another E57 scan by scan
+(each in its scanner's frame with its pose, as it was), to a one-scan format as all its
+scans joined in the file's common frame — or only scan ``--scan K``.
+"""
 
 from __future__ import annotations
 
@@ -8,10 +13,11 @@ HELP = "convert a scan or mesh between formats (by extension)"
 
 
 def add_arguments(parser) -> None:
-    parser.add_argument("input", help="file to read (.ply .obj .off .stl .xyz .pts .csv .pcd .las .laz)")
-    parser.add_argument("output", help="file to write (.ply .obj .off .stl .xyz .pcd)")
+    parser.add_argument("input", help="file to read (.ply .obj .off .stl .xyz .pts .csv .pcd .las .laz .e57)")
+    parser.add_argument("output", help="file to write (.ply .obj .off .stl .xyz .pcd .e57)")
     parser.add_argument("--ascii", action="store_true", help="write text instead of binary where the format has both")
-    parser.add_argument("--points-only", action="store_true", help="write only the vertices of a mesh (for .xyz and .pcd)")
+    parser.add_argument("--points-only", action="store_true", help="write only the vertices of a mesh (for .xyz, .pcd and .e57)")
+    parser.add_argument("--scan", type=int, metavar="K", help="of a file holding several scans (E57), only scan K (from 0)")
     add_read_options(parser)
 
 
@@ -19,16 +25,38 @@ def run(args) -> int:
     import time
 
     from ..io import write
-    from .common import check_output, read_input, summary
+    from ..io.registry import extension, read_scans, write_scans
+    from .common import check_output, concatenated, read_input, summary
 
     check_output(args.output, [args.input])
     start = time.perf_counter()
-    obj = read_input(args, args.input)
-    if args.points_only and hasattr(obj, "to_cloud"):
-        obj = obj.to_cloud()
-    options = {"ascii": True} if args.ascii else {}
-    write(args.output, obj, **options)
+    note = ""
+    if extension(args.input) == ".e57":
+        to_e57 = extension(args.output) == ".e57"
+        scans = read_scans(args.input, drop_invalid=args.drop_invalid, apply_pose=not to_e57)
+        if args.scan is not None:
+            if not 0 <= args.scan < len(scans):
+                from ..errors import ScanmeshError
+
+                raise ScanmeshError(f"--scan {args.scan}: the file holds {len(scans)} scans (0..{len(scans) - 1})", path=args.input)
+            scans = [scans[args.scan]]
+        if to_e57:
+            write_scans(args.output, scans)
+            obj = None
+        else:
+            obj = concatenated(scans)
+        if len(scans) > 1:
+            note = f" ({len(scans)} scans{'' if to_e57 else ', joined in the common frame'})"
+        points = sum(len(s.points) for s in scans)
+    else:
+        obj = read_input(args, args.input)
+        points = len(obj.points)
     faces = getattr(obj, "faces", None)
-    counts = f"{len(obj.points):,} points" + ("" if faces is None else f", {len(faces):,} faces")
-    summary(args, f"{args.input} -> {args.output}: {counts} in {time.perf_counter() - start:.2f} s")
+    if obj is not None:
+        if args.points_only and hasattr(obj, "to_cloud"):
+            obj = obj.to_cloud()
+            faces = None
+        write(args.output, obj, **({"ascii": True} if args.ascii else {}))
+    counts = f"{points:,} points" + ("" if faces is None else f", {len(faces):,} faces")
+    summary(args, f"{args.input} -> {args.output}: {counts}{note} in {time.perf_counter() - start:.2f} s")
     return 0

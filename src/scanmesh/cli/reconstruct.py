@@ -1,11 +1,12 @@
 """``scanmesh reconstruct IN... -o OUT``: scans in, one triangle mesh out.
 
-One input is reconstructed as it is (``--method auto`` picks ``range`` for an organized
+One scan is reconstructed as it is (``--method auto`` picks ``range`` for an organized
 scan or one with a viewpoint, ``surface`` for points all around an object). Several
 inputs are brought into one frame — by the poses of ``--conf`` (a Stanford ``.conf``
 naming the scans by file name), or, without it, by aligning them (``scanmesh align``'s
 multi-view registration) — merged with the overlaps thinned, and reconstructed as one
-closed object. ``--smooth taubin:10`` smooths the result before it is written.
+closed object. The scans of an E57 file are posed by the file (its scans' poses), unless
+``--conf`` names them (``site.e57[0]``, ``site.e57[1]`` ..., as ``scanmesh align`` writes). ``--smooth taubin:10`` smooths the result before it is written.
 """
 
 from __future__ import annotations
@@ -18,7 +19,7 @@ SMOOTH_METHODS = ("taubin", "laplacian", "cotangent")
 
 
 def add_arguments(parser) -> None:
-    parser.add_argument("inputs", nargs="+", metavar="IN", help="scans or point clouds to read (several are merged)")
+    parser.add_argument("inputs", nargs="+", metavar="IN", help="scans or point clouds to read (several are merged; an E57 file gives all its scans)")
     parser.add_argument("-o", "--output", required=True, help="mesh file to write (.ply .obj .off .stl)")
     parser.add_argument("--conf", metavar="FILE", help="Stanford .conf with the pose of each input (by file name)")
     parser.add_argument("--method", choices=("auto", "range", "surface"), default="auto", help="default auto: range for one organized scan, else surface")
@@ -45,21 +46,28 @@ def parse_smooth(text: str) -> tuple[str, int]:
 def run(args) -> int:
     import time
 
+    import numpy as np
+
     from ..errors import DegenerateInputError
     from ..geometry import Mesh
     from ..io import write
     from ..io.registry import check_mesh_output
     from ..reconstruction import reconstruct
-    from .common import check_output, conf_poses, read_input, summary
+    from .common import check_output, conf_poses, read_scan_inputs, summary
 
     check_output(args.output, args.inputs)
     check_mesh_output(args.output)  # a wrong format fails now, not after the work
     smoothing = parse_smooth(args.smooth) if args.smooth else None
-    poses = conf_poses(args.conf, args.inputs) if args.conf else None
-    clouds = [read_input(args, name) for name in args.inputs]
-    clouds = [c.to_cloud() if isinstance(c, Mesh) else c for c in clouds]
+    # E57 scans come in the file's common frame, unless --conf poses them from their scanners' frames
+    scans = read_scan_inputs(args, args.inputs, apply_pose=args.conf is None)
+    labels = [label for label, _ in scans]
+    poses = conf_poses(args.conf, labels) if args.conf else None
+    clouds = [c.to_cloud() if isinstance(c, Mesh) else c for _, c in scans]
     start = time.perf_counter()
     notes = []
+    if poses is None and len(clouds) > 1 and all(c.metadata.get("pose_applied") for c in clouds):
+        poses = np.repeat(np.eye(4)[None], len(clouds), axis=0)
+        notes.append(f"{len(clouds)} scans posed by their files")
     if len(clouds) == 1 and poses is None:
         cloud = clouds[0]
     else:
@@ -70,7 +78,7 @@ def run(args) -> int:
                 print(f"aligning {len(clouds)} scans (no --conf given) ...", flush=True)
             aligned = align_scans(clouds, quiet=args.quiet)
             poses = list(aligned.poses)
-            notes.append(f"aligned {len(clouds)} scans (reference {args.inputs[0]})")
+            notes.append(f"aligned {len(clouds)} scans (reference {labels[0]})")
         from ..reconstruction.merge import merge_scans
 
         cloud = merge_scans(clouds, poses)

@@ -13,28 +13,36 @@ from ..errors import ScanmeshError
 
 
 @contextlib.contextmanager
-def atomic_output(path: str | os.PathLike) -> Iterator[BinaryIO]:
-    """Open a binary file handle whose contents replace ``path`` only if the block succeeds.
+def atomic_path(path: str | os.PathLike) -> Iterator[str]:
+    """The name of a temporary file beside ``path`` that replaces ``path`` only if the block succeeds.
 
-    On any exception (including KeyboardInterrupt) the temporary file is removed and
-    ``path`` is left as it was: never a partial file.
+    For writers that open files by name (libE57Format). The temporary file exists, empty,
+    when the block starts; on any exception (including KeyboardInterrupt) it is removed
+    and ``path`` is left as it was: never a partial file.
     """
     target = Path(path)
     folder = target.parent if str(target.parent) else Path(".")
     if not folder.is_dir():
         raise ScanmeshError("output folder does not exist", path=str(target), hint="create it first")
     fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".tmp", dir=folder)
+    os.close(fd)
     try:
-        with os.fdopen(fd, "wb") as handle:
-            yield handle
-            handle.flush()
-            os.fsync(handle.fileno())
+        yield tmp
         os.chmod(tmp, 0o666 & ~_umask())
         os.replace(tmp, target)
     except BaseException:
         with contextlib.suppress(FileNotFoundError):
             os.unlink(tmp)
         raise
+
+
+@contextlib.contextmanager
+def atomic_output(path: str | os.PathLike) -> Iterator[BinaryIO]:
+    """Open a binary file handle whose contents replace ``path`` only if the block succeeds (see :func:`atomic_path`)."""
+    with atomic_path(path) as tmp, open(tmp, "wb") as handle:
+        yield handle
+        handle.flush()
+        os.fsync(handle.fileno())
 
 
 def _umask() -> int:

@@ -14,7 +14,7 @@ from pathlib import Path
 from ..errors import InvalidDataError, ScanmeshError, UnsupportedFormatError
 
 # formats that store points but no faces: writing a mesh there would lose its faces
-POINT_ONLY = {".xyz", ".pcd"}
+POINT_ONLY = {".xyz", ".pcd", ".e57"}
 
 # extension -> (module, can_read, can_write)
 FORMATS: dict[str, tuple[str, bool, bool]] = {
@@ -30,6 +30,7 @@ FORMATS: dict[str, tuple[str, bool, bool]] = {
     ".pcd": ("pcd", True, True),
     ".las": ("las", True, False),
     ".laz": ("las", True, False),
+    ".e57": ("e57", True, True),
 }
 
 
@@ -69,7 +70,11 @@ def read(path: str | os.PathLike, **options):
     :class:`~scanmesh.geometry.Mesh`. Raises a :class:`~scanmesh.errors.ScanmeshError`
     subclass naming the file on any problem.
     """
-    module = format_module(path)
+    return _reading(path, format_module(path).read, **options)
+
+
+def _reading(path, reader, **options):
+    """``reader(path, **options)`` after the checks every read shares, its failures as one-line errors."""
     if not os.path.exists(path):
         raise ScanmeshError("no such file", path=str(path), hint="check the path")
     if os.path.isdir(path):
@@ -77,7 +82,7 @@ def read(path: str | os.PathLike, **options):
     if not os.path.isfile(path):
         raise ScanmeshError("is not a regular file (a pipe or device?)", path=str(path), hint="copy it to a file first")
     try:
-        return module.read(path, **options)
+        return reader(path, **options)
     except ScanmeshError as exc:
         _printable(exc)
         raise
@@ -85,6 +90,31 @@ def read(path: str | os.PathLike, **options):
         raise ScanmeshError("not enough memory to read this file", path=str(path)) from None
     except OSError as exc:
         raise ScanmeshError(f"cannot read: {exc.strerror or exc}", path=str(path)) from None
+
+
+def read_scans(path: str | os.PathLike, **options) -> list:
+    """Every scan in the file at ``path``: a list of :class:`~scanmesh.geometry.PointCloud`.
+
+    Formats that hold several scans (E57) give them all, in file order, in the file's
+    common frame (``apply_pose=False``: each in its scanner's frame, see
+    :mod:`scanmesh.io.e57`); every other format gives ``[read(path)]``.
+    """
+    module = format_module(path)
+    if not hasattr(module, "read_scans"):
+        return [read(path, **options)]
+    return _reading(path, module.read_scans, **options)
+
+
+def write_scans(path: str | os.PathLike, clouds, **options) -> None:
+    """Write ``clouds`` as the scans of one file (E57), atomically; see :mod:`scanmesh.io.e57`."""
+    module = format_module(path, writing=True)
+    if not hasattr(module, "write_scans"):
+        raise UnsupportedFormatError(f"{extension(path)} files hold one scan", path=str(path),
+                                     hint="write several scans to .e57, or each to a file of its own")
+    try:
+        module.write_scans(path, clouds, **options)
+    except OSError as exc:
+        raise ScanmeshError(f"cannot write: {exc.strerror or exc}", path=str(path)) from None
 
 
 def _escaped(text: str) -> str:
