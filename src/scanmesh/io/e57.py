@@ -51,6 +51,7 @@ from .atomic import atomic_path
 from .validate import finish
 
 _HINT = "pip install scanmesh[e57]"
+_HEADER_BYTES = 48  # signature, version, physical length, XML offset and length, page size
 CHUNK = 1 << 18  # points per read or write call: 2 MB per float64 field
 _CARTESIAN = ("cartesianX", "cartesianY", "cartesianZ")
 _SPHERICAL = ("sphericalRange", "sphericalAzimuth", "sphericalElevation")
@@ -105,8 +106,15 @@ def _read(path, which: list[int] | None, *, apply_pose: bool, drop_invalid: bool
     lib = _libe57(path)
     size = os.path.getsize(path)
     with open(path, "rb") as handle:
-        if handle.read(8) != b"ASTM-E57":
-            raise FormatError("not an E57 file (it does not start with the ASTM-E57 signature)", path=str(path))
+        head = handle.read(_HEADER_BYTES)
+    if head[:8] != b"ASTM-E57":
+        raise FormatError("not an E57 file (it does not start with the ASTM-E57 signature)", path=str(path))
+    if len(head) < _HEADER_BYTES:
+        raise FormatError(f"E57 header truncated: {len(head)} bytes of {_HEADER_BYTES}", path=str(path), hint="the file is truncated")
+    claimed = int.from_bytes(head[16:24], "little")  # filePhysicalLength
+    if claimed != size:
+        raise FormatError(f"the header says the file has {claimed:,} bytes but it has {size:,}", path=str(path),
+                          hint="the file is truncated or was cut short in transfer" if size < claimed else "the file is corrupt")
     try:
         image = lib.ImageFile(str(path), "r")
     except lib.E57Exception as exc:
