@@ -14,7 +14,6 @@ import pytest
 import scanmesh
 from scanmesh.errors import FormatError, MissingDependencyError, ScanmeshError
 from scanmesh.transforms import quaternion_to_matrix, rigid
-
 from tests.conftest import SHARED_DATA
 
 pye57 = pytest.importorskip("pye57", reason="E57 needs pye57 (pip install scanmesh[e57])")
@@ -306,7 +305,8 @@ def test_malformed_file_is_one_clear_error(tmp_path, name):
 
 @needs_pump
 def test_malformed_messages_say_what_is_wrong(tmp_path):
-    reasons = {"truncated": "it has 2,055,168", "truncated_header": "header truncated", "data_checksum": "checksum", "bad_xml": "XML", "huge_count": "99,999,999,999,999 points", "not_e57": "signature"}
+    reasons = {"truncated": "it has 2,055,168", "truncated_header": "header truncated", "data_checksum": "checksum",
+               "bad_xml": "XML", "huge_count": "99,999,999,999,999 points", "not_e57": "signature"}
     for name, reason in reasons.items():
         path = tmp_path / f"{name}.e57"
         path.write_bytes(_malformed(name))
