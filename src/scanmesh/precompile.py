@@ -71,6 +71,8 @@ JOBS: dict[str, list[str]] = {
         "info {d}/strips.ply --no-spacing",
         "reconstruct {d}/compressed.pcd -o {d}/out/compressed.ply",
         "convert {d}/ascii.ply {d}/out/binary.ply",
+        "view {d}/blob_truth.ply -o {d}/out/mesh.html --no-open --max-faces 200",
+        "view {d}/sphere.pcd -o {d}/out/cloud.html --no-open --max-points 100",
     ],
 }
 

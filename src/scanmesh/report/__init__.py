@@ -7,6 +7,9 @@ that works offline), the SVG figures (``fig4-*.svg``, ``fig5-faces.svg``,
 ``viewer.js`` and ``results.json`` (every number, JSON, and the list of files written).
 Every file is written atomically; rerun into the same folder, the report removes the files
 its previous run listed and this one did not write (no other file is touched).
+
+:func:`view_page` puts one mesh or cloud into the same viewer as one self-contained page
+(``scanmesh view``).
 """
 
 from __future__ import annotations
@@ -15,15 +18,18 @@ import dataclasses
 import json
 import os
 from dataclasses import dataclass
-from importlib import resources
 from pathlib import Path
 
 from ..errors import ScanmeshError
 from ..io.atomic import atomic_output
 from .datasets import Dataset, default_data_root, file_dataset, select, shared_datasets
 from .runner import DatasetResult, Settings, WarmUp, measure
+from .view import ViewPage, view_page
 
-__all__ = ["Dataset", "Report", "Settings", "build_report", "default_data_root", "file_dataset", "select", "shared_datasets"]
+__all__ = [
+    "Dataset", "Report", "Settings", "ViewPage", "build_report", "default_data_root", "file_dataset", "select", "shared_datasets",
+    "view_page",
+]
 
 
 @dataclass(frozen=True)
@@ -56,6 +62,7 @@ def build_report(datasets: list[Dataset], out_dir: str | os.PathLike, settings: 
     from .figures import figures
     from .html import page
     from .markdown import markdown
+    from .meshdata import viewer_source
 
     settings = settings or Settings()
     folder = Path(out_dir)
@@ -71,7 +78,7 @@ def build_report(datasets: list[Dataset], out_dir: str | os.PathLike, settings: 
     figs = figures(results)
     for fig in figs:
         _write_text(folder / fig.name, fig.svg)
-    _write_text(folder / "viewer.js", resources.files(__package__).joinpath("viewer.js").read_text(encoding="utf-8"))
+    _write_text(folder / "viewer.js", viewer_source())
     _write_text(folder / "report.md", markdown(results, figs, env, warm.seconds))
     _write_text(folder / "index.html", page(results, figs, env, warm.seconds))
     written = sorted({fig.name for fig in figs} | {"viewer.js", "report.md", "index.html", "results.json"} | _result_files(results))

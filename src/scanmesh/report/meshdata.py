@@ -1,9 +1,11 @@
-"""Meshes for the report's WebGL viewer: decimated when huge, written as a small script.
+"""Meshes and point clouds for the WebGL viewer: reduced when huge, written as a small script.
 
 Chromium refuses ``fetch()`` of ``file://`` URLs, so the viewer cannot load mesh files
-from an offline report; a ``<script src="mesh/NAME.js">`` is allowed, so each mesh is a
-script that hands its buffers (base64 of little-endian float32 positions and uint32
-indices) to ``scanmeshViewer.receive``.
+from an offline page; a ``<script src="mesh/NAME.js">`` (or an inline script) is allowed,
+so each mesh or cloud is a script that hands its buffers to ``scanmeshViewer.receive``:
+base64 of little-endian float32 positions, uint32 indices (meshes), uint8 RGB colours
+and int8 normals (clouds; the viewer computes a mesh's normals from its faces), when
+the object has them.
 """
 
 from __future__ import annotations
@@ -11,29 +13,36 @@ from __future__ import annotations
 import base64
 import json
 import os
+from importlib import resources
 
 import numpy as np
 
-from ..geometry import Mesh
+from ..geometry import Mesh, PointCloud
 from ..io.atomic import atomic_output
 
 
-def cluster_decimate(vertices: np.ndarray, faces: np.ndarray, max_faces: int) -> tuple[np.ndarray, np.ndarray]:
-    """Vertex-clustering decimation: ``(vertices (k, 3) float64, faces (f, 3) int64)`` with ``f <= max_faces``.
+def viewer_source() -> str:
+    """The text of ``viewer.js``, the viewer every page of the report and ``scanmesh view`` runs."""
+    return resources.files(__package__).joinpath("viewer.js").read_text(encoding="utf-8")
 
-    Only vertices used by a face are kept, in their order. Vertices are snapped to a cubic grid (each occupied cell becomes the mean of its
-    vertices), faces whose corners fall in fewer than three cells are dropped, and
-    repeated faces are kept once. The cell starts at the median nearest-neighbour spacing
-    times sqrt(2 vertices / max_faces), both of the distinct vertex positions, and grows
-    (at most 3 times, by 1.25 each) until the face
-    budget is met; a mesh of long crossing faces (the generic Delaunay of a whole
-    object) that still has too many then keeps an evenly spaced subset of them. Good
-    enough for a preview; not a topology-preserving simplification.
+
+def clusters(vertices: np.ndarray, faces: np.ndarray, max_faces: int) -> tuple[np.ndarray, np.ndarray]:
+    """Vertex clustering to a face budget: ``(label (n,) int64, faces (f, 3) int64)``, ``f <= max_faces``.
+
+    ``label[i]``: the cluster of vertex ``i``; the faces are over clusters. A mesh within
+    the budget is its own clustering (every vertex its own cluster, the faces as given).
+    Otherwise vertices are snapped to a cubic grid (one cluster per occupied cell), faces
+    whose corners fall in fewer than three cells are dropped, and repeated faces are kept
+    once. The cell starts at the median nearest-neighbour spacing times
+    sqrt(2 vertices / max_faces), both of the distinct vertex positions used by faces, and
+    grows (at most 3 times, by 1.25 each) until the face budget is met; a mesh of long
+    crossing faces (the generic Delaunay of a whole object) that still has too many then
+    keeps an evenly spaced subset of them.
     """
     V = np.asarray(vertices, dtype=np.float64)
     F = np.asarray(faces, dtype=np.int64)
     if len(F) <= max_faces:
-        return _compact(V, F)
+        return np.arange(len(V), dtype=np.int64), F
     from scipy.spatial import cKDTree
 
     from ..distinct import distinct_points
@@ -47,9 +56,8 @@ def cluster_decimate(vertices: np.ndarray, faces: np.ndarray, max_faces: int) ->
     lo = V.min(axis=0)
     for attempt in range(4):
         keys = np.floor((V - lo) / cell).astype(np.int64)
-        _, label, counts = np.unique(keys, axis=0, return_inverse=True, return_counts=True)
+        _, label = np.unique(keys, axis=0, return_inverse=True)
         label = label.reshape(-1)
-        centres = np.stack([np.bincount(label, V[:, a], minlength=len(counts)) for a in range(3)], axis=1) / counts[:, None]
         G = label[F]
         good = (G[:, 0] != G[:, 1]) & (G[:, 1] != G[:, 2]) & (G[:, 0] != G[:, 2])
         G = G[good]
@@ -62,14 +70,34 @@ def cluster_decimate(vertices: np.ndarray, faces: np.ndarray, max_faces: int) ->
         cell *= 1.25
     if len(G) > max_faces:
         G = G[np.linspace(0, len(G) - 1, max_faces).astype(np.int64)]
-    return _compact(centres, G)
+    return label, G
 
 
-def _compact(V: np.ndarray, F: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def cluster_means(values: np.ndarray, label: np.ndarray) -> np.ndarray:
+    """``(k, d) float64``: the mean of the rows of ``values (n, d)`` in each cluster ``0 .. k-1`` of ``label (n,)``."""
+    counts = np.bincount(label)
+    return np.stack([np.bincount(label, values[:, a], minlength=len(counts)) for a in range(values.shape[1])], axis=1) / counts[:, None]
+
+
+def cluster_decimate(vertices: np.ndarray, faces: np.ndarray, max_faces: int) -> tuple[np.ndarray, np.ndarray]:
+    """Vertex-clustering decimation: ``(vertices (k, 3) float64, faces (f, 3) int64)`` with ``f <= max_faces``.
+
+    Only vertices used by a face are kept, in their order; each cluster of
+    :func:`clusters` becomes the mean of its vertices. Good enough for a preview; not a
+    topology-preserving simplification.
+    """
+    V = np.asarray(vertices, dtype=np.float64)
+    label, G = clusters(V, faces, max_faces)
+    used, F = _compact(G)
+    return cluster_means(V, label)[used], F
+
+
+def _compact(F: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``(used, faces)``: the vertices ``F`` uses, ascending, and ``F`` renumbered over them."""
     used = np.unique(F)
-    remap = np.full(len(V), -1, dtype=np.int64)
+    remap = np.full(int(used[-1]) + 1 if len(used) else 0, -1, dtype=np.int64)
     remap[used] = np.arange(len(used))
-    return V[used], remap[F]
+    return used, remap[F]
 
 
 # rotations taking each render "up" axis to the viewer's +y, keeping the front view in front
@@ -78,6 +106,76 @@ _TO_Y_UP = {
     "z": np.array([[1.0, 0.0, 0.0], [0.0, 0.0, 1.0], [0.0, -1.0, 0.0]]),
     "x": np.array([[0.0, -1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 1.0]]),
 }
+
+
+def _b64(array: np.ndarray, dtype: str) -> str:
+    return base64.b64encode(np.ascontiguousarray(array, dtype=dtype).tobytes()).decode("ascii")
+
+
+def viewer_data(
+    obj: Mesh | PointCloud,
+    label: str,
+    *,
+    max_faces: int,
+    max_points: int,
+    display: np.ndarray | None = None,
+    up: str = "y",
+    view: tuple[float, float] = (35.0, 25.0),
+) -> dict:
+    """What the viewer's ``receive`` takes for ``obj``: a JSON-ready dict.
+
+    A :class:`Mesh` with faces is drawn as triangles, decimated to ``max_faces``
+    (:func:`cluster_decimate`; its colours averaged over each cluster); a
+    :class:`PointCloud` (or a mesh without faces: its vertices) as points, at most
+    about ``max_points`` of them (:func:`~scanmesh.report.datasets.subsample`: every
+    s-th row and column of an organized cloud, else a seeded random subset in order),
+    with its colours and normals. ``display (3, 3)``: rotation applied first; ``up``,
+    ``view``: as for :func:`scanmesh.render`. Coordinates are centred on the bounding
+    box before the float32 conversion.
+
+    The dict has ``label``, ``kind`` ("mesh" or "points"), ``view``, the base64 buffers
+    (``positions``; ``indices`` for a mesh; ``colors``, ``normals`` when there are any),
+    and the counts: ``vertices``, ``faces``, ``decimated_from`` (faces before decimation,
+    or None) for a mesh; ``points``, ``sampled_from`` (points before sampling, or None)
+    for a cloud.
+    """
+    rotation = _TO_Y_UP[up] @ (np.eye(3) if display is None else np.asarray(display, dtype=np.float64))
+    colors = normals = indices = None
+    if isinstance(obj, Mesh) and len(obj.faces):
+        label_of, G = clusters(obj.vertices, obj.faces, max_faces)
+        used, F = _compact(G)
+        V = cluster_means(obj.vertices, label_of)[used]
+        if obj.colors is not None:
+            colors = np.rint(cluster_means(obj.colors[:, :3].astype(np.float64), label_of)[used])
+        indices = _b64(F, "<u4")
+        counts = {"vertices": len(V), "faces": len(F), "decimated_from": len(obj.faces) if len(F) < len(obj.faces) else None}
+    else:
+        from .datasets import subsample
+
+        cloud = obj if isinstance(obj, PointCloud) else obj.to_cloud()
+        shown = subsample(cloud, max_points)
+        V, colors = shown.points, None if shown.colors is None else shown.colors[:, :3]
+        if shown.normals is not None:
+            # NaN normals (PCD files store them for points with none) become zero: the viewer shades those by depth
+            normals = np.clip(np.rint(127 * np.nan_to_num(shown.normals @ rotation.T)), -127, 127)
+        counts = {"points": len(V), "sampled_from": len(cloud) if len(V) < len(cloud) else None}
+    V = V @ rotation.T
+    centre = 0.5 * (V.min(axis=0) + V.max(axis=0)) if len(V) else np.zeros(3)
+    data = {"label": label, "kind": "mesh" if indices is not None else "points", **counts,
+            "view": [float(view[0]), float(view[1])], "positions": _b64(V - centre, "<f4")}
+    if indices is not None:
+        data["indices"] = indices
+    if colors is not None:
+        data["colors"] = _b64(colors, "u1")
+    if normals is not None:
+        data["normals"] = _b64(normals, "i1")
+    return data
+
+
+def receive_script(key: str, data: dict) -> str:
+    """The JavaScript that hands ``data`` (:func:`viewer_data`) to the viewer as mesh ``key``;
+    safe inside an HTML ``<script>`` element (no ``</``)."""
+    return f"scanmeshViewer.receive({json.dumps(key)}, {json.dumps(data)});\n".replace("</", "<\\/")
 
 
 def write_mesh_script(
@@ -94,30 +192,11 @@ def write_mesh_script(
     """Write ``mesh`` as a viewer script at ``path`` (atomically); return what was written.
 
     ``key``: the viewer's id for the mesh; ``label``: the text its menu shows;
-    ``display (3, 3)``: rotation applied first; ``up``, ``view``: as for
-    :func:`scanmesh.render`, so the viewer opens on the same view as the pictures.
-    Coordinates are centred on the bounding box before the float32 conversion. The
-    result dict has ``vertices``, ``faces`` (as written) and ``decimated_from`` (faces
-    before decimation, or None).
+    ``display``, ``up``, ``view``: as for :func:`viewer_data`, so the viewer opens on
+    the same view as the pictures. The result dict has ``vertices``, ``faces`` (as
+    written) and ``decimated_from`` (faces before decimation, or None).
     """
-    rotation = _TO_Y_UP[up] @ (np.eye(3) if display is None else np.asarray(display, dtype=np.float64))
-    V = mesh.vertices @ rotation.T
-    V, F = cluster_decimate(V, mesh.faces, max_faces)
-    centre = 0.5 * (V.min(axis=0) + V.max(axis=0)) if len(V) else np.zeros(3)
-    positions = np.ascontiguousarray(V - centre, dtype="<f4")
-    indices = np.ascontiguousarray(F, dtype="<u4")
-    info = {
-        "vertices": len(positions),
-        "faces": len(indices),
-        "decimated_from": len(mesh.faces) if len(indices) < len(mesh.faces) else None,
-    }
-    payload = {
-        "label": label,
-        **info,
-        "view": [float(view[0]), float(view[1])],
-        "positions": base64.b64encode(positions.tobytes()).decode("ascii"),
-        "indices": base64.b64encode(indices.tobytes()).decode("ascii"),
-    }
+    data = viewer_data(mesh, label, max_faces=max_faces, max_points=len(mesh.vertices), display=display, up=up, view=view)
     with atomic_output(path) as handle:
-        handle.write(f"scanmeshViewer.receive({json.dumps(key)}, {json.dumps(payload)});\n".encode("ascii"))
-    return info
+        handle.write(receive_script(key, data).encode("ascii"))
+    return {name: data[name] for name in ("vertices", "faces", "decimated_from")}

@@ -1,8 +1,12 @@
-// scanmesh report viewer: one WebGL canvas showing one mesh at a time.
-// Drag to orbit, wheel to zoom, double-click to reset. Lambert shading under a headlight,
-// lit the same from both sides, like scanmesh.render. Works from file://: each mesh is a
-// script (mesh/NAME.js) that calls scanmeshViewer.receive(key, data) when loaded, with
-// data.positions (base64 little-endian float32 x,y,z) and data.indices (base64 uint32).
+// scanmesh viewer (the report's index.html, scanmesh view): one WebGL canvas showing one
+// mesh or point cloud at a time. Drag to orbit, wheel to zoom, double-click to reset.
+// Lambert shading under a headlight, lit the same from both sides, like scanmesh.render;
+// points without normals are shaded by depth instead. Works from file://: each mesh is a
+// script (mesh/NAME.js, or inline) that calls scanmeshViewer.receive(key, data), with
+// data.kind ("mesh" or "points"), data.positions (base64 little-endian float32 x,y,z),
+// data.indices (base64 uint32, meshes), and optionally data.colors (base64 uint8 r,g,b per
+// vertex) and data.normals (base64 int8 x,y,z per point, clouds).
+// A canvas with a data-fill attribute is sized to its box on the page (times the pixel ratio).
 (function () {
   "use strict";
 
@@ -11,36 +15,51 @@
   var AMBIENT = 0.22;
   var FOV = Math.PI / 6;
 
+  // Attributes without a buffer (a mesh's colours, a cloud's normals when it has none) take
+  // a constant value instead: the default colour, and a zero normal (shaded by depth).
   var VERTEX_SHADER = [
     "attribute vec3 position;",
     "attribute vec3 normal;",
+    "attribute vec3 color;",
     "uniform mat4 projection;",
     "uniform mat4 modelview;",
     "uniform mat3 rotation;",
+    "uniform float pointSize;",
     "varying vec3 eyeNormal;",
+    "varying vec3 vertexColor;",
+    "varying float eyeDepth;",
     "void main() {",
     "  eyeNormal = rotation * normal;",
-    "  gl_Position = projection * modelview * vec4(position, 1.0);",
+    "  vertexColor = color;",
+    "  vec4 eye = modelview * vec4(position, 1.0);",
+    "  eyeDepth = -eye.z;",
+    "  gl_PointSize = pointSize;",
+    "  gl_Position = projection * eye;",
     "}"
   ].join("\n");
 
   var FRAGMENT_SHADER = [
     "precision mediump float;",
-    "uniform vec3 color;",
     "uniform vec3 light;",
     "uniform float ambient;",
+    "uniform float roundPoints;",
+    "uniform vec2 depthRange;",
     "varying vec3 eyeNormal;",
+    "varying vec3 vertexColor;",
+    "varying float eyeDepth;",
     "void main() {",
+    "  if (roundPoints > 0.5 && length(gl_PointCoord - vec2(0.5)) > 0.5) discard;",
     "  float len = length(eyeNormal);",
-    "  float lambert = len > 0.0 ? abs(dot(eyeNormal / len, light)) : 1.0;",
-    "  gl_FragColor = vec4(color * (ambient + (1.0 - ambient) * lambert), 1.0);",
+    "  float depth = clamp((eyeDepth - depthRange.x) / depthRange.y, 0.0, 1.0);",
+    "  float lambert = len > 0.0 ? abs(dot(eyeNormal / len, light)) : 1.0 - 0.6 * depth;",
+    "  gl_FragColor = vec4(vertexColor * (ambient + (1.0 - ambient) * lambert), 1.0);",
     "}"
   ].join("\n");
 
   var gl = null, program = null, canvas = null, status = null;
   var meshes = {};        // key -> decoded data, once its script has run
   var requested = {};     // key -> true once its script tag is in the page
-  var current = null;     // {key, count, indexType, radius, buffers}
+  var current = null;     // {key, points, count, indexType, radius, buffers}
   var view = {azimuth: 0, elevation: 0, zoom: 1, initial: [0, 0]};
   var wanted = null;
 
@@ -95,6 +114,7 @@
 
   function draw() {
     if (!gl) return;
+    fit();
     gl.viewport(0, 0, canvas.width, canvas.height);
     gl.clearColor(BACKGROUND[0], BACKGROUND[1], BACKGROUND[2], 1);
     gl.clear(gl.COLOR_BUFFER_BIT | gl.DEPTH_BUFFER_BIT);
@@ -112,34 +132,73 @@
     gl.uniformMatrix4fv(gl.getUniformLocation(program, "projection"), false, perspective(FOV, canvas.width / canvas.height, near, far));
     gl.uniformMatrix4fv(gl.getUniformLocation(program, "modelview"), false, mv);
     gl.uniformMatrix3fv(gl.getUniformLocation(program, "rotation"), false, rot);
-    gl.uniform3fv(gl.getUniformLocation(program, "color"), COLOR);
     gl.uniform3f(gl.getUniformLocation(program, "light"), lx / ll, ly / ll, lz / ll);
     gl.uniform1f(gl.getUniformLocation(program, "ambient"), AMBIENT);
-    var attributes = [["position", current.buffers.position], ["normal", current.buffers.normal]];
+    gl.uniform2f(gl.getUniformLocation(program, "depthRange"), distance - r, 2 * r);
+    gl.uniform1f(gl.getUniformLocation(program, "roundPoints"), current.points ? 1 : 0);
+    gl.uniform1f(gl.getUniformLocation(program, "pointSize"), current.points ? pointSize(current.count, view.zoom) : 1);
+    // [name, buffer or null, component type, normalized, constant when there is no buffer]
+    var attributes = [
+      ["position", current.buffers.position, gl.FLOAT, false, null],
+      ["normal", current.buffers.normal, current.points ? gl.BYTE : gl.FLOAT, current.points, [0, 0, 0]],
+      ["color", current.buffers.color, gl.UNSIGNED_BYTE, true, COLOR]
+    ];
     for (var i = 0; i < attributes.length; i++) {
-      var location = gl.getAttribLocation(program, attributes[i][0]);
-      gl.bindBuffer(gl.ARRAY_BUFFER, attributes[i][1]);
-      gl.enableVertexAttribArray(location);
-      gl.vertexAttribPointer(location, 3, gl.FLOAT, false, 0, 0);
+      var a = attributes[i], location = gl.getAttribLocation(program, a[0]);
+      if (a[1]) {
+        gl.bindBuffer(gl.ARRAY_BUFFER, a[1]);
+        gl.enableVertexAttribArray(location);
+        gl.vertexAttribPointer(location, 3, a[2], a[3], 0, 0);
+      } else {
+        gl.disableVertexAttribArray(location);
+        gl.vertexAttrib3fv(location, a[4]);
+      }
     }
+    if (current.points) return gl.drawArrays(gl.POINTS, 0, current.count);
     gl.bindBuffer(gl.ELEMENT_ARRAY_BUFFER, current.buffers.index);
     gl.drawElements(gl.TRIANGLES, current.count, current.indexType, 0);
+  }
+
+  // Points about as wide as their spacing on the screen: n points spread over the front of
+  // an object whose radius spans about half the canvas height (at zoom 1), 1 to 8 pixels.
+  function pointSize(n, zoom) {
+    var radius = 0.48 * canvas.height / zoom;
+    var range = gl.getParameter(gl.ALIASED_POINT_SIZE_RANGE);
+    return Math.max(1, Math.min(8, range[1], 1.2 * radius * Math.sqrt(2 * Math.PI / n)));
+  }
+
+  // A data-fill canvas: its drawing buffer follows its size on the page.
+  function fit() {
+    if (!canvas.hasAttribute("data-fill")) return;
+    var ratio = window.devicePixelRatio || 1;
+    var width = Math.max(1, Math.round(canvas.clientWidth * ratio)), height = Math.max(1, Math.round(canvas.clientHeight * ratio));
+    if (canvas.width !== width || canvas.height !== height) {
+      canvas.width = width;
+      canvas.height = height;
+    }
   }
 
   function redraw() {
     window.requestAnimationFrame(draw);
   }
 
+  // A buffer holding ``array`` (null for none).
+  function buffer(target, array) {
+    if (!array) return null;
+    var b = gl.createBuffer();
+    gl.bindBuffer(target, b);
+    gl.bufferData(target, array, gl.STATIC_DRAW);
+    return b;
+  }
+
   function upload(key) {
     var data = meshes[key];
     if (current) {
-      gl.deleteBuffer(current.buffers.position);
-      gl.deleteBuffer(current.buffers.normal);
-      gl.deleteBuffer(current.buffers.index);
+      for (var name in current.buffers) if (current.buffers[name]) gl.deleteBuffer(current.buffers[name]);
     }
     var indices = data.indices, indexType = gl.UNSIGNED_INT;
     var wide = typeof WebGL2RenderingContext !== "undefined" && gl instanceof WebGL2RenderingContext;
-    if (!wide && !gl.getExtension("OES_element_index_uint")) {
+    if (indices && !wide && !gl.getExtension("OES_element_index_uint")) {
       if (data.vertices > 65535) {
         setStatus(data.label + ": too many vertices for this browser's WebGL");
         current = null;
@@ -148,18 +207,22 @@
       indices = new Uint16Array(indices);
       indexType = gl.UNSIGNED_SHORT;
     }
-    var buffers = {position: gl.createBuffer(), normal: gl.createBuffer(), index: gl.createBuffer()};
-    gl.bindBuffer(gl.ARRAY_BUFFER, buffers.position);
-    gl.bufferData(gl.ARRAY_BUFFER, data.positions, gl.STATIC_DRAW);
-    gl.bindBuffer(gl.ARRAY_BUFFER, buffers.normal);
-    gl.bufferData(gl.ARRAY_BUFFER, data.normals, gl.STATIC_DRAW);
-    gl.bindBuffer(gl.ELEMENT_ARRAY_BUFFER, buffers.index);
-    gl.bufferData(gl.ELEMENT_ARRAY_BUFFER, indices, gl.STATIC_DRAW);
-    current = {key: key, count: indices.length, indexType: indexType, radius: data.radius, buffers: buffers};
+    var buffers = {
+      position: buffer(gl.ARRAY_BUFFER, data.positions), normal: buffer(gl.ARRAY_BUFFER, data.normals),
+      color: buffer(gl.ARRAY_BUFFER, data.colors), index: buffer(gl.ELEMENT_ARRAY_BUFFER, indices)
+    };
+    var count = indices ? indices.length : data.positions.length / 3;
+    current = {key: key, points: !indices, count: count, indexType: indexType, radius: data.radius, buffers: buffers};
     view.initial = data.view || [35, 25];
     reset();
-    var note = data.decimated_from ? " (decimated from " + data.decimated_from.toLocaleString() + " faces)" : "";
-    setStatus(data.label + ": " + data.vertices.toLocaleString() + " vertices, " + data.faces.toLocaleString() + " faces" + note);
+    var shown;
+    if (indices) {
+      var note = data.decimated_from ? " (decimated from " + data.decimated_from.toLocaleString() + " faces)" : "";
+      shown = data.vertices.toLocaleString() + " vertices, " + data.faces.toLocaleString() + " faces" + note;
+    } else {
+      shown = data.points.toLocaleString() + " points" + (data.sampled_from ? " (sampled from " + data.sampled_from.toLocaleString() + ")" : "");
+    }
+    setStatus(data.label + ": " + shown);
   }
 
   function reset() {
@@ -187,7 +250,8 @@
 
   function receive(key, data) {
     var positions = decode(data.positions, Float32Array);
-    var indices = decode(data.indices, Uint32Array);
+    var points = data.kind === "points";
+    var indices = points ? null : decode(data.indices, Uint32Array);
     var radius = 0;
     for (var i = 0; i < positions.length; i += 3) {
       var d = positions[i] * positions[i] + positions[i + 1] * positions[i + 1] + positions[i + 2] * positions[i + 2];
@@ -195,8 +259,9 @@
     }
     meshes[key] = {
       label: data.label, vertices: data.vertices, faces: data.faces, decimated_from: data.decimated_from,
-      view: data.view, positions: positions, indices: indices, normals: vertexNormals(positions, indices),
-      radius: Math.sqrt(radius) || 1
+      points: data.points, sampled_from: data.sampled_from, view: data.view, positions: positions, indices: indices,
+      normals: points ? (data.normals ? decode(data.normals, Int8Array) : null) : vertexNormals(positions, indices),
+      colors: data.colors ? decode(data.colors, Uint8Array) : null, radius: Math.sqrt(radius) || 1
     };
     if (gl && wanted === key) upload(key);
   }
@@ -231,6 +296,7 @@
       program = gl.createProgram();
       gl.attachShader(program, compile(gl.VERTEX_SHADER, VERTEX_SHADER));
       gl.attachShader(program, compile(gl.FRAGMENT_SHADER, FRAGMENT_SHADER));
+      gl.bindAttribLocation(program, 0, "position"); // attribute 0 always has a buffer (some drivers need it)
       gl.linkProgram(program);
       if (!gl.getProgramParameter(program, gl.LINK_STATUS)) throw new Error(gl.getProgramInfoLog(program));
     } catch (err) {
@@ -239,6 +305,7 @@
     }
     gl.enable(gl.DEPTH_TEST);
     attachControls();
+    window.addEventListener("resize", redraw);
     var list = window.scanmeshMeshes || [];
     var select = document.getElementById("viewer-select");
     if (select) select.addEventListener("change", function () {
