@@ -265,3 +265,10 @@ def test_help_states_the_library_defaults(capsys):
         main(["view", "--help"])
     text = " ".join(capsys.readouterr().out.split())
     assert f"(default {MAX_FACES:,})" in text and f"(default {MAX_POINTS:,})" in text
+
+
+def test_up_axis_auto_is_z_for_survey_formats_only():
+    from scanmesh.cli.view import up_axis
+
+    assert [up_axis("auto", name) for name in ("a.las", "a.LAZ", "site.e57", "a.ply", "a.pcd")] == ["z", "z", "z", "y", "y"]
+    assert up_axis("x", "a.las") == "x"

@@ -33,7 +33,7 @@ def add_arguments(parser) -> None:
     parser.add_argument("--max-faces", type=int, metavar="N", help="decimate a mesh for display to at most N faces (default 500,000)")
     parser.add_argument("--max-points", type=int, metavar="N", help="show at most about N points of a cloud (default 1,000,000)")
     parser.add_argument("--up", choices=("auto", "x", "y", "z"), default="auto",
-                        help="the object's up axis; auto (default): z for LAS/LAZ (elevation), y otherwise, as in most scan archives")
+                        help="the object's up axis; auto (default): z for LAS/LAZ and E57 (survey data: z is height), y otherwise, as in most scan archives")
     parser.add_argument("--view", default="35,25", metavar="AZ,EL", help="opening azimuth,elevation in degrees around the up axis (default 35,25)")
     add_read_options(parser)
 
@@ -80,12 +80,12 @@ def page_path(out: str | None, input_path: str) -> Path:
 
 
 def up_axis(choice: str, input_path: str) -> str:
-    """``--up``: ``auto`` is z for LAS/LAZ (heights), y for everything else."""
+    """``--up``: ``auto`` is z for LAS/LAZ and E57 (survey formats, z up), y for everything else."""
     from ..io.registry import extension
 
     if choice != "auto":
         return choice
-    return "z" if extension(input_path) in (".las", ".laz") else "y"
+    return "z" if extension(input_path) in (".las", ".laz", ".e57") else "y"
 
 
 def open_page(page: Path) -> str | None:

@@ -51,7 +51,7 @@
     "  if (roundPoints > 0.5 && length(gl_PointCoord - vec2(0.5)) > 0.5) discard;",
     "  float len = length(eyeNormal);",
     "  float depth = clamp((eyeDepth - depthRange.x) / depthRange.y, 0.0, 1.0);",
-    "  float lambert = len > 0.0 ? abs(dot(eyeNormal / len, light)) : 1.0 - 0.6 * depth;",
+    "  float lambert = len > 0.0 ? abs(dot(eyeNormal / len, light)) : 1.0 - 0.4 * depth;",
     "  gl_FragColor = vec4(vertexColor * (ambient + (1.0 - ambient) * lambert), 1.0);",
     "}"
   ].join("\n");
