@@ -110,6 +110,8 @@ def header_end(fmt: str, data: bytes) -> int:
         return min(len(data), 84)
     if fmt in ("las", "laz"):
         return min(len(data), _las_point_offset(data) or 375)
+    if fmt == "e57":
+        return min(len(data), 48)
     if fmt in ("off", "pts", "xyz", "csv", "obj", "stl-ascii"):
         at = 0
         for _ in range(2):
@@ -128,6 +130,8 @@ def _las_point_offset(data: bytes) -> int | None:
 def binary_fields(fmt: str, data: bytes) -> list[tuple[int, int]]:
     """(offset, size) of the little-endian integer fields worth setting to boundary values."""
     fields: list[tuple[int, int]] = []
+    if fmt == "e57" and len(data) >= 48:  # version, physical length, XML offset and length, page size
+        fields += [(8, 4), (12, 4), (16, 8), (24, 8), (32, 8), (40, 8)]
     if fmt in ("las", "laz") and len(data) >= 227:
         fields += [(94, 2), (96, 4), (100, 4), (104, 1), (105, 2), (107, 4), (111, 4)]
         if data[25] >= 3:
@@ -213,8 +217,86 @@ def _nan_payload(rng: random.Random, fmt: str, data: bytearray, start: int) -> N
         data[start + m.start():start + m.end()] = rng.choice([b"nan", b"inf", b"-inf", b"NaN", b"1e400", b"-1e400", b"nan(0x1)", b"Infinity"])
 
 
+# --- E57: every 1024-byte page ends in a CRC-32C of its other 1020 bytes, so a blind
+# mutation only ever reaches libE57Format's checksum test; most E57 cases therefore mend
+# the checksums afterwards, and some edit the XML section as XML (same pages, new lengths).
+
+def _crc32c_table() -> list[int]:
+    table = []
+    for byte in range(256):
+        crc = byte
+        for _ in range(8):
+            crc = (crc >> 1) ^ (0x82F63B78 if crc & 1 else 0)
+        table.append(crc)
+    return table
+
+
+_CRC32C = _crc32c_table()
+E57_PAGE, E57_PAYLOAD = 1024, 1020
+
+
+def crc32c(data: bytes) -> int:
+    crc = 0xFFFFFFFF
+    for byte in data:
+        crc = _CRC32C[(crc ^ byte) & 0xFF] ^ (crc >> 8)
+    return crc ^ 0xFFFFFFFF
+
+
+def _e57_mend_checksums(data: bytearray, seed: bytes) -> None:
+    """Recompute the checksum of every whole page of ``data`` that differs from ``seed``'s page at that place."""
+    for at in range(0, len(data) - E57_PAGE + 1, E57_PAGE):
+        page = data[at:at + E57_PAGE]
+        if page != seed[at:at + E57_PAGE]:
+            data[at + E57_PAYLOAD:at + E57_PAGE] = crc32c(bytes(page[:E57_PAYLOAD])).to_bytes(4, "big")
+
+
+E57_XML_WORDS = [b"Integer", b"ScaledInteger", b"Float", b"String", b"Structure", b"Vector", b"CompressedVector", b"Blob",
+                 b"single", b"double", b"recordCount", b"fileOffset", b"minimum", b"maximum", b"scale", b"offset",
+                 b"precision", b"prototype", b"codecs", b"points", b"data3D", b"cartesianX", b"sphericalRange", b"rowIndex",
+                 b"allowHeterogeneousChildren", b"length", b""]
+
+
+def _e57_xml_edit(rng: random.Random, seed: bytes) -> bytes | None:
+    """``seed`` (an E57 file) with a number or a word of its XML section changed, the file re-paged with valid checksums."""
+    if len(seed) < E57_PAGE or seed[:8] != b"ASTM-E57":
+        return None
+    xml_offset, xml_length = struct.unpack_from("<QQ", seed, 24)
+    logical = bytearray(b"".join(seed[i:i + E57_PAYLOAD] for i in range(0, len(seed) - E57_PAGE + 1, E57_PAGE)))
+    start = (xml_offset // E57_PAGE) * E57_PAYLOAD + xml_offset % E57_PAGE
+    if start + xml_length > len(logical):
+        return None
+    xml = bytearray(logical[start:start + xml_length])
+    if rng.random() < 0.6:
+        numbers = list(NUMBER.finditer(bytes(xml)))
+        if not numbers:
+            return None
+        m = rng.choice(numbers)
+        xml[m.start():m.end()] = rng.choice(TEXT_VALUES) if rng.random() < 0.7 else str(
+            int(float(m.group()) * rng.choice([2, 10, 1000, -1])) if _finite(m.group()) else 0).encode()
+    else:
+        words = list(re.finditer(rb"[A-Za-z][A-Za-z0-9]*", bytes(xml)))
+        if not words:
+            return None
+        m = rng.choice(words)
+        xml[m.start():m.end()] = rng.choice(E57_XML_WORDS)
+    logical[start:] = xml  # the XML section ends the file
+    logical += bytes(-len(logical) % E57_PAYLOAD)
+    pages = len(logical) // E57_PAYLOAD
+    struct.pack_into("<Q", logical, 16, pages * E57_PAGE)  # filePhysicalLength
+    struct.pack_into("<Q", logical, 32, len(xml))  # xmlLogicalLength
+    out = bytearray()
+    for k in range(pages):
+        payload = bytes(logical[k * E57_PAYLOAD:(k + 1) * E57_PAYLOAD])
+        out += payload + crc32c(payload).to_bytes(4, "big")
+    return bytes(out)
+
+
 def mutate(rng: random.Random, fmt: str, seed: bytes) -> tuple[bytes, list[str]]:
     """One mutated copy of ``seed`` and the names of the mutations applied (1 to 4 of them)."""
+    if fmt == "e57" and rng.random() < 0.4:
+        edited = _e57_xml_edit(rng, seed)
+        if edited is not None:
+            return edited, ["e57-xml"]
     data = bytearray(seed)
     end = header_end(fmt, seed)
     fields = binary_fields(fmt, seed)
@@ -271,4 +353,7 @@ def mutate(rng: random.Random, fmt: str, seed: bytes) -> tuple[bytes, list[str]]
                 if at + i < len(data):
                     data[at + i] = rng.randrange(256)
             applied.append(f"burst@{at}")
+    if fmt == "e57" and rng.random() < 0.75:
+        _e57_mend_checksums(data, seed)
+        applied.append("e57-checksums")
     return bytes(data), applied

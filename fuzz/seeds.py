@@ -10,6 +10,7 @@ only now and then (:data:`BIG_SHARE`).
 
 from __future__ import annotations
 
+import contextlib
 import io
 import os
 import struct
@@ -37,6 +38,7 @@ FORMATS: dict[str, str] = {
     "las": ".las",
     "laz": ".laz",
     "conf": ".conf",
+    "e57": ".e57",
 }
 
 SMALL = 64 * 1024  # seeds up to this size are "small"
@@ -71,6 +73,7 @@ _SHARED = {
     "pcd-compressed": ["lidar_terrain/samp11-utm-ground.pcd", "lidar_terrain/samp11-utm.pcd",
                        "kinect_pairwise/capture0001.pcd", "kinect_pairwise/capture0002.pcd"],
     "conf": ["bunny/scans/bun.conf"],
+    "e57": ["e57_pump/pumpAVisualReferenceImage.e57"],
 }
 
 
@@ -142,6 +145,25 @@ def _chunked_laz(las, lazrs, *, chunk_size: int) -> bytes:
     points = bytearray(points)  # its chunk table offset counts from the point data; the file's from byte 0
     struct.pack_into("<q", points, 0, struct.unpack_from("<q", points, 0)[0] + offset)
     return bytes(head) + bytes(points)
+
+
+def _e57_seeds(points, grid_cloud) -> dict[str, bytes]:
+    """bun4 as a one-scan E57; the bun000 window (its grid) and bun4 as two scans with poses, normals and colours."""
+    import pye57  # noqa: F401  (the writer's dependency: fail here, not in a worker)
+
+    from scanmesh.io import e57
+    from scanmesh.transforms import quaternion_to_matrix, rigid
+
+    pose = rigid(quaternion_to_matrix([0.1, -0.2, 0.3, 0.9]), [0.5, -1.0, 2.0])
+    colours = (np.abs(points.points * 1e4).astype(np.int64) % 256).astype(np.uint8)
+    normals = points.points / np.linalg.norm(points.points, axis=1, keepdims=True)
+    posed = points.with_(colors=colours, normals=normals, attributes={"intensity": colours[:, 0] / 255.0},
+                         metadata={"pose": pose, "pose_applied": False, "name": "bun4"})
+    with tempfile.TemporaryDirectory(prefix="scanmesh-fuzz-seed-") as folder:
+        one, two = Path(folder) / "one.e57", Path(folder) / "two.e57"
+        e57.write(one, points)
+        e57.write_scans(two, [grid_cloud, posed])
+        return {"bun4.e57": one.read_bytes(), "window-and-bun4.e57": two.read_bytes()}
 
 
 def derived_seeds() -> dict[str, list[Seed]]:
@@ -219,6 +241,8 @@ def derived_seeds() -> dict[str, list[Seed]]:
             seeds["laz" if name.endswith(".laz") else "las"][name] = raw
     except ImportError:  # no laspy/lazrs: the las and laz formats get no seeds (and are skipped)
         pass
+    with contextlib.suppress(ImportError):  # no pye57: the e57 format gets only the shared seed
+        seeds["e57"].update(_e57_seeds(bun4, grid_cloud))
     conf = (data / "bunny" / "scans" / "bun.conf").read_bytes()
     seeds["conf"]["two-scans.conf"] = b"\n".join(conf.splitlines()[:3]) + b"\n"
     seeds["conf"]["comments.conf"] = b"# poses\nbmesh a.ply 0 0 0 0 0 0 1  # identity\n\nmesh b.ply 1 2 3 0 0 0.7071067811865476 0.7071067811865476\n"
