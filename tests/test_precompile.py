@@ -45,6 +45,8 @@ def precompiled(tmp_path_factory):
         ["reconstruct", "{d}/horse/horse.ply", "-o", "{t}/horse.ply"],
         ["reconstruct", "{d}/kinect_pairwise/capture0001.pcd", "-o", "{t}/room.ply"],
         ["reconstruct", "{d}/bunny/scans/bun000.ply", "-o", "{t}/bun000.ply"],
+        ["reconstruct", "{d}/e57_pump/pumpAVisualReferenceImage.e57", "-o", "{t}/pump.ply"],
+        ["view", "{d}/bunny/reconstruction/bun_zipper.ply", "-o", "{t}/bunny.html", "--no-open"],
         ["align", "{d}/bunny/scans/bun000.ply", "{d}/bunny/scans/bun045.ply", "-o", "{t}/poses.conf"],
         ["triangulate", "{d}/lidar_terrain/samp11-utm-ground.pcd", "-o", "{t}/terrain.ply"],
         ["hull", "{d}/bunny/scans/bun000.ply", "-o", "{t}/hull.csv"],
