@@ -483,3 +483,20 @@ def test_cli_align_starts_from_the_files_poses_and_writes_them_back(tmp_path, ca
 def test_cli_align_needs_two_scans(tmp_path, capsys):
     assert _cli(["align", str(PUMP), "-o", str(tmp_path / "p.conf")]) == 1
     assert "at least two scans" in capsys.readouterr().err
+
+
+def test_attributes_of_other_formats_round_trip_and_nan_is_refused(tmp_path):
+    """LAS-style attributes (integer intensity and classification, GPS time) come back with their values; RGBA loses alpha."""
+    n = 12
+    cloud = scanmesh.PointCloud(np.random.default_rng(4).random((n, 3)), colors=np.full((n, 4), 200, np.uint8),
+                                attributes={"intensity": np.arange(n, dtype=np.uint16), "classification": np.arange(n, dtype=np.uint8),
+                                            "gps_time": np.linspace(0, 1, n)})
+    scanmesh.write(tmp_path / "las_like.e57", cloud)
+    back = scanmesh.read(tmp_path / "las_like.e57")
+    for name, values in cloud.attributes.items():
+        np.testing.assert_array_equal(back.attributes[name], values)
+    np.testing.assert_array_equal(back.colors, cloud.colors[:, :3])
+    bad = cloud.with_(attributes={"confidence": np.r_[np.nan, np.ones(n - 1)]})
+    with pytest.raises(ScanmeshError, match="'confidence' has NaN"):
+        scanmesh.write(tmp_path / "nan.e57", bad)
+    assert not (tmp_path / "nan.e57").exists()

@@ -28,7 +28,8 @@ as Cartesian (``cartesianX/Y/Z``) or spherical (``sphericalRange``, ``sphericalA
   named in ``metadata["skipped_fields"]``.
 
 Writing keeps a cloud's points in double precision (pye57's own writer stores float32),
-its colours, normals, attributes and grid (as ``rowIndex`` / ``columnIndex``, when every
+its colours (RGB; an alpha channel has no E57 field and is dropped), normals, numeric
+attributes and grid (as ``rowIndex`` / ``columnIndex``, when every
 point is in the grid), and its scanner pose: the pose is ``metadata["pose"]`` for a
 cloud read with ``apply_pose=False``, else its ``viewpoint`` (the points are then stored
 in that scanner frame, as E57 expects: reading them back with the pose applied agrees
@@ -79,10 +80,13 @@ def _libe57(path):
     return libe57
 
 
-def _format_error(path, exc, what: str = "not a valid E57 file") -> FormatError:
-    """libE57Format's exception as one line: its first line carries the reason (``checksum mismatch ...``)."""
-    reason = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
-    return FormatError(f"{what}: {reason}", path=str(path), hint="the file is truncated or corrupt; export it again")
+def _reason(exc) -> str:
+    """libE57Format's exception in one line: its first line carries the reason (``checksum mismatch ...``)."""
+    return str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+
+
+def _format_error(path, exc) -> FormatError:
+    return FormatError(f"not a valid E57 file: {_reason(exc)}", path=str(path), hint="the file is truncated or corrupt; export it again")
 
 
 # --- reading ---------------------------------------------------------------------------
@@ -389,6 +393,9 @@ def write_scans(path, clouds, *, names: list[str] | None = None) -> None:
                 name = names[k] if names is not None else str(cloud.metadata.get("name", f"scan {k}"))
                 _write_scan(lib, image, e57.data3d, plan, name)
             image.close()
+        except lib.E57Exception as exc:
+            image.cancel()
+            raise InvalidDataError(f"cannot write E57: {_reason(exc)}", path=str(path)) from None
         except BaseException:
             image.cancel()
             raise
@@ -422,6 +429,9 @@ def _plan(path, cloud: PointCloud, k: int) -> dict:
         if not _NAME.fullmatch(name):
             raise InvalidDataError(f"scan {k}: attribute {name!r} is no E57 field name (letters, digits, _)", path=str(path),
                                    hint="rename the attribute")
+        if values.dtype.kind == "f" and not np.isfinite(values).all():
+            raise InvalidDataError(f"scan {k}: attribute {name!r} has NaN or Inf values, which E57 fields cannot hold",
+                                   path=str(path), hint="drop or fill them first")
         standard = name in _FLOAT_FIELDS or name in _INTEGER_FIELDS
         attributes[name if standard else _ATTRIBUTE_PREFIX + name] = values
     grid_index = None
