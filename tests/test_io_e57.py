@@ -264,6 +264,8 @@ def _claims(count: bytes):
         at = xml.index(old)
         new = b'recordCount="' + count + b'"'
         grow = len(new) - len(old)
+        if grow <= 0:  # pad inside the tag
+            return xml[:at] + new + b" " * -grow + xml[at + len(old):]
         spaces = xml.index(b" " * (grow + 2), at)  # take the room from the next indentation
         return xml[:at] + new + xml[at + len(old):spaces] + xml[spaces + grow:]
     return edit
@@ -286,10 +288,12 @@ def _malformed(name: str) -> bytes:
         return _edit_xml(data, lambda xml: xml.replace(b"</formatName>", b"</formatName<", 1))
     if name == "huge_count":
         return _edit_xml(data, _claims(b"99999999999999"))
+    if name == "negative_count":  # found by the fuzzer: numpy's "negative dimensions" before
+        return _edit_xml(data, _claims(b"-1"))
     raise ValueError(name)
 
 
-MALFORMED = ("truncated", "truncated_header", "not_e57", "data_checksum", "xml_checksum", "bad_xml", "huge_count")
+MALFORMED = ("truncated", "truncated_header", "not_e57", "data_checksum", "xml_checksum", "bad_xml", "huge_count", "negative_count")
 
 
 @needs_pump
@@ -306,7 +310,8 @@ def test_malformed_file_is_one_clear_error(tmp_path, name):
 @needs_pump
 def test_malformed_messages_say_what_is_wrong(tmp_path):
     reasons = {"truncated": "it has 2,055,168", "truncated_header": "header truncated", "data_checksum": "checksum",
-               "bad_xml": "XML", "huge_count": "99,999,999,999,999 points", "not_e57": "signature"}
+               "bad_xml": "XML", "huge_count": "99,999,999,999,999 points", "negative_count": "claims -1 points",
+               "not_e57": "signature"}
     for name, reason in reasons.items():
         path = tmp_path / f"{name}.e57"
         path.write_bytes(_malformed(name))

@@ -218,6 +218,8 @@ def _read_scan(lib, image, node, path, k: int, count: int, file_size: int, *, ap
     else:
         raise FormatError(f"scan {k} has neither cartesianX/Y/Z nor sphericalRange/Azimuth/Elevation point fields "
                           f"(it has {', '.join(fields) or 'none'})", path=str(path))
+    if n < 0:
+        raise FormatError(f"scan {k} claims {n:,} points", path=str(path), hint="the file is corrupt")
     # compressed records take at least their fields' bits (and a byte, when every field is constant)
     if n * max(bits, 8) > 8 * file_size:
         raise FormatError(f"scan {k} claims {n:,} points of at least {max(bits, 8)} bits each, more than the file's "
