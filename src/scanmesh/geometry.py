@@ -14,6 +14,9 @@ copy if you will keep writing to the original):
   ``classification`` ...), each ``(n,)``.
 - grid: organized structure, ``(H, W)`` int32 index into the points, ``-1`` for no return
   (Stanford ``range_grid``, organized PCD, depth frames).
+
+Both convert to and from trimesh, Open3D and PyVista objects (``Mesh.from_trimesh``,
+``mesh.to_open3d()`` ...; :mod:`scanmesh.interop` says what each keeps, shares and copies).
 """
 
 from __future__ import annotations
@@ -24,6 +27,8 @@ from functools import cached_property
 from types import MappingProxyType
 
 import numpy as np
+
+from .interop import coerce
 
 
 def _frozen(a: np.ndarray) -> np.ndarray:
@@ -172,6 +177,56 @@ class PointCloud:
         """A copy with some fields replaced (``dataclasses.replace``)."""
         return replace(self, **changes)
 
+    # Conversions (:mod:`scanmesh.interop`; each library is an optional extra, imported here only)
+
+    @staticmethod
+    def from_trimesh(cloud) -> PointCloud:
+        """A ``trimesh.PointCloud`` as a PointCloud. Zero-copy: points, RGBA colours.
+        Copies: colours whose alpha is all 255 (to RGB)."""
+        from .interop.trimesh_ import cloud_from_trimesh
+
+        return cloud_from_trimesh(cloud)
+
+    def to_trimesh(self):
+        """This cloud as a ``trimesh.PointCloud``. Zero-copy: points (read-only there too).
+        Copies: colours (to RGBA). Dropped: normals, attributes, grid, viewpoint."""
+        from .interop.trimesh_ import cloud_to_trimesh
+
+        return cloud_to_trimesh(self)
+
+    @staticmethod
+    def from_open3d(cloud) -> PointCloud:
+        """An ``open3d.geometry.PointCloud`` (points, normals, colours) as a PointCloud.
+        Copies every array (a view of an Open3D vector dangles when Open3D resizes it)."""
+        from .interop.open3d_ import cloud_from_open3d
+
+        return cloud_from_open3d(cloud)
+
+    def to_open3d(self):
+        """This cloud as an ``open3d.geometry.PointCloud`` (colours as float RGB /255, alpha
+        dropped). Copies every array: Open3D's Vector3dVector always copies. Dropped:
+        attributes, grid, viewpoint, metadata."""
+        from .interop.open3d_ import cloud_to_open3d
+
+        return cloud_to_open3d(self)
+
+    @staticmethod
+    def from_pyvista(dataset) -> PointCloud:
+        """The points and point data of any ``pyvista.DataSet`` as a PointCloud (active
+        normals, uint8 ``RGB``/``RGBA`` colours, other arrays as attributes; cells ignored).
+        Zero-copy: float64 points, point data. Copies: float32 points (to float64)."""
+        from .interop.pyvista_ import cloud_from_pyvista
+
+        return cloud_from_pyvista(dataset)
+
+    def to_pyvista(self):
+        """This cloud as a ``pyvista.PolyData`` of vertex cells, normals (``Normals``),
+        colours (``RGB``/``RGBA``) and attributes as point data. Copies every array (VTK
+        would write through the read-only flag). Dropped: grid, viewpoint, metadata."""
+        from .interop.pyvista_ import cloud_to_pyvista
+
+        return cloud_to_pyvista(self)
+
 
 @dataclass(frozen=True, eq=False)
 class Mesh:
@@ -226,9 +281,67 @@ class Mesh:
         """A copy with some fields replaced (``dataclasses.replace``)."""
         return replace(self, **changes)
 
+    # Conversions (:mod:`scanmesh.interop`; each library is an optional extra, imported here only).
+    # Vertices and faces stay identical and in order; normals and colours are kept.
+
+    @staticmethod
+    def from_trimesh(mesh) -> Mesh:
+        """A ``trimesh.Trimesh`` as a Mesh (its normals only when it holds them, not ones
+        trimesh would compute). Zero-copy: vertices, normals, attributes, RGBA colours.
+        Copies: faces (int64 -> int32), colours whose alpha is all 255 (to RGB)."""
+        from .interop.trimesh_ import mesh_from_trimesh
+
+        return mesh_from_trimesh(mesh)
+
+    def to_trimesh(self):
+        """This mesh as a ``trimesh.Trimesh`` built with ``process=False`` (nothing merged or
+        dropped). Zero-copy: vertices, normals (read-only there too: assign a copy to edit
+        in place). Copies: faces (to int64), colours (to RGBA)."""
+        from .interop.trimesh_ import mesh_to_trimesh
+
+        return mesh_to_trimesh(self)
+
+    @staticmethod
+    def from_open3d(mesh) -> Mesh:
+        """An ``open3d.geometry.TriangleMesh`` (vertices, triangles, vertex normals and
+        colours) as a Mesh. Copies every array (a view of an Open3D vector dangles when
+        Open3D resizes it)."""
+        from .interop.open3d_ import mesh_from_open3d
+
+        return mesh_from_open3d(mesh)
+
+    def to_open3d(self):
+        """This mesh as an ``open3d.geometry.TriangleMesh`` (colours as float RGB /255, alpha
+        dropped). Copies every array: Open3D's Vector3dVector always copies. Dropped:
+        attributes, metadata."""
+        from .interop.open3d_ import mesh_to_open3d
+
+        return mesh_to_open3d(self)
+
+    @staticmethod
+    def from_pyvista(polydata) -> Mesh:
+        """A ``pyvista.PolyData`` as a Mesh: polygons fan-triangulated as the PLY reader does
+        and strips decoded (counted in ``metadata``), line and vertex cells dropped; point
+        data as in :meth:`PointCloud.from_pyvista`. Zero-copy: float64 points, point data,
+        int32 triangles. Copies: float32 points (to float64), int64 (VTK's default) or
+        non-triangle faces (to int32 triangles)."""
+        from .interop.pyvista_ import mesh_from_pyvista
+
+        return mesh_from_pyvista(polydata)
+
+    def to_pyvista(self):
+        """This mesh as a ``pyvista.PolyData`` of triangles with normals (``Normals``),
+        colours (``RGB``/``RGBA``) and attributes as point data. Copies every array (VTK
+        would write through the read-only flag). Dropped: metadata."""
+        from .interop.pyvista_ import mesh_to_pyvista
+
+        return mesh_to_pyvista(self)
+
 
 def points_of(obj) -> np.ndarray:
-    """The ``(n, 3) float64`` points of a PointCloud, a Mesh (its vertices) or an array."""
+    """The ``(n, 3) float64`` points of a PointCloud, a Mesh (its vertices), a trimesh,
+    Open3D or PyVista object (:func:`scanmesh.interop.coerce`) or an array."""
+    obj = coerce(obj)
     if isinstance(obj, PointCloud):
         return obj.points
     if isinstance(obj, Mesh):

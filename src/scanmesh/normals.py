@@ -20,6 +20,7 @@ from scipy.spatial import cKDTree
 from scanmesh.distinct import first_occurrences
 from scanmesh.errors import DegenerateInputError
 from scanmesh.geometry import check_finite, real_points
+from scanmesh.interop import coerce_points
 from scanmesh.spanning_tree import minimum_spanning_tree
 from scanmesh.working_scale import to_working
 
@@ -33,9 +34,10 @@ def estimate_normals(points, *, k: int = 16, tree: cKDTree | None = None, worker
     ``workers``: threads of its neighbour query (cKDTree's meaning: -1 all cores).
     The neighbours are distinct points: a point stored several times has the normal of its
     first occurrence, from its ``k`` nearest distinct points.
+    ``points`` may be a trimesh, Open3D or PyVista object (its points).
     Raises :class:`~scanmesh.errors.DegenerateInputError` for fewer than 3 distinct points.
     """
-    pts = real_points(points, dims=(3,), caller="estimate_normals")
+    pts = real_points(coerce_points(points), dims=(3,), caller="estimate_normals")
     check_finite(pts, "estimate_normals")
     if k < 3:
         raise ValueError(f"estimate_normals needs k >= 3 neighbours, got k={k}")
@@ -82,9 +84,10 @@ def orient_normals(points, normals, *, k: int = 16, viewpoint=None, outward: boo
     theorem), so it is positive exactly when the normals point outward.
     Without a viewpoint the tree joins distinct points (each point stored several times
     counted once, with the normal of its first occurrence); each copy is then signed like
-    its first occurrence.
+    its first occurrence. ``points`` (not ``normals``) may be a trimesh, Open3D or PyVista
+    object (its points).
     """
-    pts = real_points(points, dims=(3,), caller="orient_normals")
+    pts = real_points(coerce_points(points), dims=(3,), caller="orient_normals")
     check_finite(pts, "orient_normals")
     nrm = real_points(normals, dims=(3,), caller="orient_normals")
     if len(nrm) != len(pts):

@@ -25,6 +25,7 @@ import numpy as np
 
 from .errors import ScanmeshError
 from .geometry import Mesh, PointCloud, as_points
+from .interop import coerce
 
 DEFAULT_VIEW = (35.0, 25.0)
 DEFAULT_COLOR = (176, 196, 222)
@@ -250,8 +251,10 @@ def render(
     ``color``: RGB 0-255 for the whole object (default: the object's own colours, else
     light steel blue). ``point_size``: splat radius in pixels (default: 0.7 times the
     median nearest-neighbour spacing, projected). ``path``: also write the picture there as a PNG (atomically).
-    An ``(n, 3)`` array renders as a point cloud.
+    An ``(n, 3)`` array renders as a point cloud; trimesh, Open3D and PyVista objects as
+    the Mesh or PointCloud they convert to (:func:`scanmesh.interop.coerce`).
     """
+    obj = coerce(obj)
     if not isinstance(obj, (Mesh, PointCloud)):
         obj = PointCloud(as_points(obj))
     for name, value in (("width", width), ("height", height), ("supersample", supersample)):

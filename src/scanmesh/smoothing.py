@@ -25,6 +25,7 @@ import numpy as np
 from numba import njit
 
 from .geometry import Mesh
+from .interop import coerce
 from .working_scale import to_working, unscaled
 
 MAX_ITERATIONS = 1_000_000  # the step factors are an array: refuse before allocating it
@@ -41,6 +42,8 @@ def smooth(
     fixed_boundary: bool = True,
 ) -> Mesh:
     """Smooth a triangle mesh; returns a new :class:`~scanmesh.geometry.Mesh` (the input is not modified).
+
+    ``mesh``: a Mesh, or a trimesh, Open3D or PyVista mesh (:func:`scanmesh.interop.coerce`).
 
     method :
         ``"taubin"``: uniform weights, each iteration one ``lam`` step then one ``mu`` step
@@ -65,6 +68,7 @@ def smooth(
     vertices, and for closed meshes (every edge in exactly two faces) the signed volumes ``volume_before``,
     ``volume_after`` (mesh units cubed) and ``volume_change`` (relative, ``after / before - 1``).
     """
+    mesh = coerce(mesh)
     if not isinstance(mesh, Mesh):
         raise TypeError(f"smooth expects a scanmesh Mesh, got {type(mesh).__name__}")
     if method not in METHODS:

@@ -33,6 +33,7 @@ from scanmesh import graph_kernels as gk
 from scanmesh.distinct import first_occurrences
 from scanmesh.errors import DegenerateInputError, InvalidDataError
 from scanmesh.geometry import check_finite, index_dtype, real_points
+from scanmesh.interop import coerce_points
 
 METHODS = ("kruskal", "prim")
 _SPACING_REDUCE = ("mean", "max", "min")
@@ -97,7 +98,7 @@ def emst(points, *, method: str = "kruskal", k: int = 16) -> EMST:
     Parameters
     ----------
     points : (n, 2) or (n, 3) array of finite reals (converted once to float64; the
-        input is not modified).
+        input is not modified), or a trimesh, Open3D or PyVista object (its points).
     method : ``"kruskal"`` (all candidate edges sorted, union-find with path halving and
         union by rank) or ``"prim"`` (indexed binary heap). Both give a tree of the same
         total length; Kruskal is the faster.
@@ -207,7 +208,7 @@ def _check_method(method: str) -> None:
 
 
 def _as_points(points) -> np.ndarray:
-    pts = real_points(points, dims=(2, 3), caller="emst")
+    pts = real_points(coerce_points(points), dims=(2, 3), caller="emst")
     check_finite(pts, "emst")
     return pts
 

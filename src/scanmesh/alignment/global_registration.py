@@ -29,6 +29,7 @@ from numba import njit
 from scipy.spatial import cKDTree
 
 from ..geometry import PointCloud
+from ..interop import coerce
 from ..normals import pca_normals
 from .features import fpfh, orient_towards, sensor_of, shared_sensors
 from .icp import (
@@ -120,11 +121,13 @@ class Descriptors:
 
 
 def describe(cloud, voxel_size: float) -> Descriptors:
-    """The :class:`Descriptors` of ``cloud`` (PointCloud, Mesh or ``(n, 3)`` array) at
+    """The :class:`Descriptors` of ``cloud`` (PointCloud, Mesh, ``(n, 3)`` array or a trimesh,
+    Open3D or PyVista object) at
     ``voxel_size`` (its units), exactly as :func:`register_global` computes them: voxel
     down-sampling, k=16 PCA normals turned towards the cloud's ``viewpoint`` (else made
     consistent along the neighbour graph and turned outward, :func:`.features.orient_towards`),
     FPFH with a radius of :data:`FEATURE_RADIUS` voxels."""
+    cloud = coerce(cloud)
     points, _ = cloud_arrays(cloud, "cloud", caller="describe")
     return _descriptors(points, sensor_of(cloud), _check_voxel_size(voxel_size))
 
@@ -154,7 +157,8 @@ def register_global(
 ) -> Alignment:
     """Register ``source`` onto ``target`` from no initial pose; returns an :class:`Alignment`.
 
-    ``source``, ``target``: PointCloud, Mesh or ``(n, 3)`` arrays, same units. Both are
+    ``source``, ``target``: PointCloud, Mesh, ``(n, 3)`` arrays, or trimesh, Open3D or
+    PyVista objects (:func:`scanmesh.interop.coerce`), same units. Both are
     voxel down-sampled at ``voxel_size`` (default :data:`VOXEL_FRACTION` x the target's
     bounding-box diagonal); normals (k=16 PCA) are turned towards the cloud's
     ``viewpoint`` when both clouds have one, else made consistent along their neighbour
@@ -193,6 +197,7 @@ def register_global(
         raise ValueError(f"confidence must lie in (0, 1), got {confidence}")
     if int(max_ransac_iterations) < 1:
         raise ValueError(f"max_ransac_iterations must be at least 1, got {max_ransac_iterations}")
+    source, target = coerce(source), coerce(target)
     src, _ = cloud_arrays(source, "source", caller="register_global")
     tgt, tgt_normals = cloud_arrays(target, "target", caller="register_global")
     given = [d for d in (target_descriptors, source_descriptors) if d is not None]

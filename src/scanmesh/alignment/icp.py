@@ -24,6 +24,7 @@ from .. import row_threads
 from ..distinct import distinct_points, nearest_distinct_distances
 from ..errors import DegenerateInputError
 from ..geometry import Mesh, PointCloud, check_finite, real_points
+from ..interop import coerce
 from ..normals import pca_normals
 from ..transforms import is_rotation, rotation_angle_deg
 from .result import Alignment
@@ -90,7 +91,8 @@ def align(
 ) -> Alignment:
     """Refine the rigid pose of ``source`` onto ``target`` by ICP; returns an :class:`Alignment`.
 
-    ``source``, ``target``: PointCloud, Mesh (its vertices) or ``(n, 3)`` array, same units.
+    ``source``, ``target``: PointCloud, Mesh (its vertices), ``(n, 3)`` array, or a trimesh,
+    Open3D or PyVista object (:func:`scanmesh.interop.coerce`), same units.
     Target normals are taken from the PointCloud/Mesh when present at full resolution,
     else estimated (:func:`scanmesh.normals.estimate_normals`, k=16; their sign does not
     matter); only point-to-plane uses them in the loop.
@@ -140,6 +142,7 @@ def align(
         raise ValueError(f"max_iterations must be at least 1, got {max_iterations}")
     if not tolerance > 0:
         raise ValueError(f"tolerance must be positive, got {tolerance}")
+    source, target = coerce(source), coerce(target)
     src, _ = cloud_arrays(source, "source", caller="align")
     src = distinct_points(src)[0]
     tgt, tgt_normals = cloud_arrays(target, "target", caller="align")

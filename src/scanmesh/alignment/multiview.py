@@ -152,7 +152,8 @@ def align_scans(
 
     Parameters
     ----------
-    scans : two or more PointCloud, Mesh (vertices) or ``(n, 3)`` arrays, same units.
+    scans : two or more PointCloud, Mesh (vertices), ``(n, 3)`` arrays or trimesh, Open3D
+        or PyVista objects (:func:`scanmesh.interop.coerce`), same units.
     reference : the scan whose frame is the common frame.
     init : optional ``(n, 4, 4)`` initial poses (scan -> any common frame, e.g. from a
         ``.conf``); then only pairs overlapping under them are registered, from them.

@@ -25,7 +25,8 @@ def delaunay(points, *, method: str = "dnc") -> Triangulation:
     Parameters
     ----------
     points : (n, 2) array-like of float64, float32 or integers; never modified or
-        reordered. (n, 3) points must be projected first (ValueError says so).
+        reordered. (n, 3) points must be projected first (ValueError says so), and so
+        must the points of a trimesh, Open3D or PyVista object, which are 3-D.
     method : ``"dnc"`` (default): Guibas–Stolfi divide and conquer with Dwyer's
         alternating cuts; ``"incremental"``: randomized incremental insertion (BRIO
         order, walking point location, Lawson flips); ``"layers"``: triangulate the

@@ -9,6 +9,7 @@ from numba import njit
 
 from scanmesh.errors import DegenerateInputError, InvalidDataError
 from scanmesh.geometry import check_finite, real_points
+from scanmesh.interop import coerce_points
 from scanmesh.predicates import orient2d_xy
 
 
@@ -43,7 +44,7 @@ def as_points2d(points) -> np.ndarray:
     float32, float64 and integer inputs are accepted (float32 converts exactly).
     NaN or infinite coordinates raise :class:`InvalidDataError`.
     """
-    arr = np.asarray(points)
+    arr = np.asarray(coerce_points(points))
     if arr.ndim == 2 and arr.shape[1] == 3:
         raise ValueError(
             "delaunay expects 2-D points of shape (n, 2), got (n, 3); project them first, "

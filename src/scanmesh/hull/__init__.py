@@ -16,6 +16,7 @@ import numpy as np
 
 from scanmesh.errors import DegenerateInputError
 from scanmesh.geometry import check_finite, real_points
+from scanmesh.interop import coerce_points
 
 __all__ = ["convex_hull", "convex_hull_3d", "convex_layers"]
 
@@ -28,7 +29,8 @@ def convex_hull(points, *, method: str = "sampled", collinear: bool = False) -> 
     Parameters
     ----------
     points : (n, 2) array-like of floats or integers (converted once to float64; never
-        modified).
+        modified). The 3-D points of a trimesh, Open3D or PyVista object must be
+        projected first, as (n, 3) arrays must.
     method : ``"sampled"`` (default) — bin the points into vertical and horizontal
         slabs, take the hull of the slab extremes, drop every point proven (exact
         orient2d) strictly inside it, and run the monotone chain on the rest; near one
@@ -55,7 +57,7 @@ def convex_hull(points, *, method: str = "sampled", collinear: bool = False) -> 
     from scanmesh.hull.monotone import monotone_hull
     from scanmesh.hull.sampled import filter_survivors
 
-    P = real_points(points, dims=(2,), caller="convex_hull")
+    P = real_points(coerce_points(points), dims=(2,), caller="convex_hull")
     # the filter lets every non-finite point through, so only the survivors need the check
     survivors = filter_survivors(P) if method == "sampled" else None
     check_finite(P, "convex_hull", survivors)
@@ -75,7 +77,7 @@ def convex_layers(points) -> np.ndarray:
     O(n log n) on typical data. Raises ValueError for a wrong shape, InvalidDataError
     for NaN/Inf.
     """
-    P = real_points(points, dims=(2,), caller="convex_layers")
+    P = real_points(coerce_points(points), dims=(2,), caller="convex_layers")
     check_finite(P, "convex_layers")
     from scanmesh.hull.layers import convex_layers_of
 
@@ -122,7 +124,8 @@ def _seeds(P: np.ndarray) -> np.ndarray:
 def convex_hull_3d(points) -> np.ndarray:
     """Convex hull of 3-D points as triangles of indices into ``points``.
 
-    points : (n, 3) array-like of floats or integers (never modified).
+    points : (n, 3) array-like of floats or integers (never modified), or a trimesh,
+    Open3D or PyVista object (its points, :func:`scanmesh.interop.coerce_points`).
 
     Returns (m, 3) int64 triangles, counter-clockwise seen from outside, covering the
     hull's surface: a closed triangulated sphere whose vertices include every extreme
@@ -136,7 +139,7 @@ def convex_hull_3d(points) -> np.ndarray:
     DegenerateInputError when fewer than 4 points, or all points coplanar, collinear or
     equal (the hull has no volume; the message names points spanning what they lie on).
     """
-    P = real_points(points, dims=(3,), caller="convex_hull_3d")
+    P = real_points(coerce_points(points), dims=(3,), caller="convex_hull_3d")
     check_finite(P, "convex_hull_3d")
     seeds = _seeds(P)
     from scanmesh.hull.hull3d import incremental_hull

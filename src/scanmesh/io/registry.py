@@ -133,7 +133,8 @@ def _printable(exc: ScanmeshError) -> None:
 
 
 def write(path: str | os.PathLike, obj, **options) -> None:
-    """Write ``obj`` (PointCloud, Mesh, or ``(n, 3)`` points) to ``path`` atomically.
+    """Write ``obj`` (PointCloud, Mesh, a trimesh / Open3D / PyVista object, or ``(n, 3)``
+    points) to ``path`` atomically.
 
     Refuses (:class:`InvalidDataError`) an empty object or NaN/Inf coordinates, which no
     reader would accept back, and (:class:`UnsupportedFormatError`) a mesh with faces to a
@@ -142,7 +143,9 @@ def write(path: str | os.PathLike, obj, **options) -> None:
     import numpy as np
 
     from ..geometry import Mesh, PointCloud, as_points
+    from ..interop import coerce
 
+    obj = coerce(obj)
     if not isinstance(obj, (PointCloud, Mesh)):
         obj = PointCloud(as_points(obj))
     module = format_module(path, writing=True)

@@ -8,6 +8,7 @@ import numpy as np
 
 from ..errors import InvalidDataError
 from ..geometry import Mesh
+from ..interop import coerce
 
 
 @dataclass(frozen=True)
@@ -116,7 +117,8 @@ class Comparison:
 
 
 def compare(mesh: Mesh, reference: Mesh, *, samples: int = 200_000, seed: int = 0, fscore_fraction: float = 0.01) -> Comparison:
-    """Compare ``mesh`` with ``reference`` (both :class:`~scanmesh.geometry.Mesh`, not modified).
+    """Compare ``mesh`` with ``reference`` (both :class:`~scanmesh.geometry.Mesh`, or trimesh,
+    Open3D or PyVista meshes, :func:`scanmesh.interop.coerce`; not modified).
 
     samples : random points per mesh, area-weighted, added to its used vertices (>= 0).
     seed : seed of the sampling (the reference's points use ``seed + 1``).
@@ -130,6 +132,7 @@ def compare(mesh: Mesh, reference: Mesh, *, samples: int = 200_000, seed: int = 
     from .recovery import delaunay_recoverable_faces, recovered_faces
     from .sampling import sample_surface
 
+    mesh, reference = coerce(mesh), coerce(reference)
     for name, m in (("mesh", mesh), ("reference", reference)):
         if not isinstance(m, Mesh):
             raise TypeError(f"compare expects scanmesh Meshes, got {type(m).__name__} for the {name}")

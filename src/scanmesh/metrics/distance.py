@@ -19,6 +19,7 @@ import numpy as np
 from numba import njit
 
 from ..geometry import Mesh, check_finite, real_points
+from ..interop import coerce, coerce_points
 
 _LEAF = 4  # triangles per leaf
 
@@ -26,8 +27,10 @@ _LEAF = 4  # triangles per leaf
 def point_to_mesh_distance(points, mesh: Mesh) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Distance from each point to the nearest point of ``mesh``'s triangles.
 
-    points : ``(n, 3)`` array-like of floats (never modified).
-    mesh : a :class:`~scanmesh.geometry.Mesh` with at least one face.
+    points : ``(n, 3)`` array-like of floats (never modified), or a trimesh, Open3D or
+        PyVista object (its points, :func:`scanmesh.interop.coerce_points`).
+    mesh : a :class:`~scanmesh.geometry.Mesh` (or a trimesh, Open3D or PyVista mesh) with
+        at least one face.
 
     Returns ``(d (n,) float64, face (n,) int64, closest (n, 3) float64)``: the distance
     (mesh units), the index of a nearest face (one of them on ties) and the nearest
@@ -36,8 +39,9 @@ def point_to_mesh_distance(points, mesh: Mesh) -> tuple[np.ndarray, np.ndarray, 
     """
     from ..errors import InvalidDataError
 
-    P = real_points(points, dims=(3,), caller="point_to_mesh_distance")
+    P = real_points(coerce_points(points), dims=(3,), caller="point_to_mesh_distance")
     check_finite(P, "point_to_mesh_distance")
+    mesh = coerce(mesh)
     if not isinstance(mesh, Mesh):
         raise TypeError(f"point_to_mesh_distance expects a scanmesh Mesh, got {type(mesh).__name__}")
     if not len(mesh.faces):

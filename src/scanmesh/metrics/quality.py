@@ -7,6 +7,7 @@ from dataclasses import asdict, dataclass
 import numpy as np
 
 from ..geometry import Mesh
+from ..interop import coerce
 
 ASPECT_QUANTILES = (0.5, 0.9, 0.99)
 
@@ -85,10 +86,12 @@ class Quality:
 
 
 def quality(mesh: Mesh) -> Quality:
-    """The :class:`Quality` figures of ``mesh`` (a :class:`~scanmesh.geometry.Mesh`; not modified)."""
+    """The :class:`Quality` figures of ``mesh`` (a :class:`~scanmesh.geometry.Mesh`, or a trimesh,
+    Open3D or PyVista mesh, :func:`scanmesh.interop.coerce`; not modified)."""
     from .. import mesh_topology as topo
     from .measures import corner_angles, face_areas, signed_volume
 
+    mesh = coerce(mesh)
     if not isinstance(mesh, Mesh):
         raise TypeError(f"quality expects a scanmesh Mesh, got {type(mesh).__name__}")
     V, F = mesh.vertices, mesh.faces

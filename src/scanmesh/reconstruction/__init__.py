@@ -19,14 +19,17 @@ METHODS = ("auto", "range", "surface")
 def reconstruct(cloud, *, method: str = "auto", quiet: bool = False, **options):
     """A :class:`~scanmesh.geometry.Mesh` reconstructed from ``cloud``.
 
-    ``cloud`` is a PointCloud, a Mesh (its vertices are used) or an ``(n, 3)`` array.
+    ``cloud`` is a PointCloud, a Mesh (its vertices are used), an ``(n, 3)`` array, or a
+    trimesh, Open3D or PyVista object (:func:`scanmesh.interop.coerce`).
     ``options`` go to the chosen pipeline (see ``reconstruct_range`` and
     ``reconstruct_surface``); the result's ``metadata["method"]`` names the one used.
     """
     from ..geometry import Mesh, PointCloud, as_points
+    from ..interop import coerce
 
     if method not in METHODS:
         raise ValueError(f"method must be one of {METHODS}, got {method!r}")
+    cloud = coerce(cloud)
     if isinstance(cloud, Mesh):
         cloud = cloud.to_cloud()
     elif not isinstance(cloud, PointCloud):

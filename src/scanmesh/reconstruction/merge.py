@@ -28,6 +28,7 @@ from scipy.spatial import cKDTree
 
 from ..distinct import first_occurrences
 from ..geometry import PointCloud, as_points, check_finite
+from ..interop import coerce
 from ..transforms import apply_transform, is_rotation
 
 SPACING_FACTOR = 0.75
@@ -53,7 +54,8 @@ def merge_scans(
 
     Parameters
     ----------
-    clouds : sequence of PointCloud (or ``(n, 3)`` arrays), at least one.
+    clouds : sequence of PointCloud (or ``(n, 3)`` arrays, or trimesh / Open3D / PyVista
+        point clouds), at least one.
     poses : None (the scans are already in one frame) or one rigid 4x4 transform
         (scan -> world) per cloud, e.g. ``list(read_conf(path).scans.values())``.
     dedup : drop overlap duplicates (see the module doc).
@@ -70,7 +72,7 @@ def merge_scans(
     """
     if isinstance(clouds, PointCloud) or len(clouds) == 0:
         raise ValueError("merge_scans needs a non-empty sequence of point clouds")
-    clouds = [c if isinstance(c, PointCloud) else PointCloud(as_points(c)) for c in clouds]
+    clouds = [c if isinstance(c, PointCloud) else PointCloud(as_points(c)) for c in map(coerce, clouds)]
     if poses is None:
         poses = [np.eye(4)] * len(clouds)
     if len(poses) != len(clouds):

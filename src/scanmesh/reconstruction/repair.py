@@ -29,6 +29,7 @@ from numba import njit
 from ..errors import InvalidDataError
 from ..geometry import check_finite, index_dtype, real_points
 from ..graph_kernels import uf_find
+from ..interop import coerce_points
 from ..mesh_topology import as_faces, uf_union
 from ..tie_order import stable_argsort
 
@@ -583,7 +584,8 @@ def make_manifold(vertices, faces, *, priority=None) -> tuple[np.ndarray, Repair
 
     Parameters
     ----------
-    vertices : ``(n, 3)`` float, finite; used for the default priority and the outward test.
+    vertices : ``(n, 3)`` float, finite (or a trimesh, Open3D or PyVista object: its
+        vertices); used for the default priority and the outward test.
     faces : ``(m, 3)`` int vertex indices, any orientation.
     priority : optional ``(m,)`` float; higher is kept first when faces compete (ties: input
         order). Default: shorter longest edge first.
@@ -597,7 +599,7 @@ def make_manifold(vertices, faces, *, priority=None) -> tuple[np.ndarray, Repair
     outside (positive signed volume, summed in float64 about one of its vertices)
     and open ones keep their input majority orientation.
     """
-    verts = real_points(vertices, dims=(3,), caller="make_manifold")
+    verts = real_points(coerce_points(vertices), dims=(3,), caller="make_manifold")
     check_finite(verts, "make_manifold")
     n = len(verts)
     arr = _compact(faces, as_faces(faces, n), n)
