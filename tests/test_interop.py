@@ -433,3 +433,21 @@ def test_missing_library_names_the_extra(library, monkeypatch):
         with pytest.raises(MissingDependencyError, match=rf"needs {library}") as exc:
             call()
         assert f"pip install scanmesh[{library}]" in str(exc.value)
+
+
+def test_view_page_write_scans_and_point_functions_take_foreign_and_own_objects(tmp_path):
+    """The entry points added with E57 and the viewer, and the array-only functions given scanmesh's own cloud."""
+    o3d = pytest.importorskip("open3d")
+    rng = np.random.default_rng(18)
+    points = rng.random((200, 3))
+    pcd = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(points))
+    page = scanmesh.view_page(pcd, tmp_path / "pcd.html")
+    assert page.kind == "points" and page.points == 200
+    scanmesh.write_scans(tmp_path / "two.e57", [pcd, scanmesh.PointCloud(points)])
+    back = scanmesh.read_scans(tmp_path / "two.e57")
+    np.testing.assert_array_equal(back[0].points, points)
+    np.testing.assert_array_equal(back[1].points, points)
+    own = scanmesh.PointCloud(points)
+    np.testing.assert_array_equal(scanmesh.estimate_normals(own), scanmesh.estimate_normals(points))
+    np.testing.assert_array_equal(scanmesh.convex_hull_3d(own), scanmesh.convex_hull_3d(points))
+    np.testing.assert_array_equal(scanmesh.emst(scanmesh.Mesh(points, np.empty((0, 3), int))).edges, scanmesh.emst(points).edges)

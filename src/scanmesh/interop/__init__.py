@@ -64,9 +64,12 @@ def coerce(obj):
 
 
 def coerce_points(obj):
-    """``obj`` itself, or the ``(n, 3) float64`` points (vertices) of what :func:`coerce` converts it to."""
+    """The ``(n, 3) float64`` points (vertices) of a scanmesh PointCloud or Mesh, or of what
+    :func:`coerce` converts ``obj`` to; else ``obj`` itself (an array, checked by the caller)."""
+    from ..geometry import Mesh, PointCloud
+
     native = coerce(obj)
-    return obj if native is obj else native.points
+    return native.points if isinstance(native, (PointCloud, Mesh)) else obj
 
 
 def require(library: str, purpose: str):

@@ -366,13 +366,16 @@ def write(path, obj, **_options) -> None:
 
 
 def write_scans(path, clouds, *, names: list[str] | None = None) -> None:
-    """Write ``clouds`` (PointClouds, Meshes' vertices or ``(n, 3)`` arrays) as the scans of one E57 file, atomically.
+    """Write ``clouds`` (PointClouds, Meshes' vertices, ``(n, 3)`` arrays, or trimesh / Open3D / PyVista
+    objects) as the scans of one E57 file, atomically.
 
     ``names`` default to each cloud's ``metadata["name"]``, else ``scan K``. See the module
     doc for what is kept and how the pose is chosen.
     """
     from ..geometry import as_points
+    from ..interop import coerce
 
+    clouds = [coerce(c) for c in clouds]  # trimesh, Open3D, PyVista objects
     clouds = [c.to_cloud() if isinstance(c, Mesh) else c if isinstance(c, PointCloud) else PointCloud(as_points(c))
               for c in clouds]
     if not clouds:

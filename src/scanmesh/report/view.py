@@ -13,7 +13,7 @@ from html import escape
 from pathlib import Path
 
 from ..errors import InvalidDataError, ScanmeshError
-from ..geometry import Mesh, PointCloud, check_finite
+from ..geometry import Mesh, PointCloud, as_points, check_finite
 from ..io.atomic import atomic_output
 from .meshdata import receive_script, viewer_data, viewer_source
 
@@ -98,8 +98,13 @@ def view_page(
     :class:`~scanmesh.errors.InvalidDataError` for an empty object or non-finite
     coordinates.
     """
+    from ..interop import coerce
+
     check_budget(max_faces, "max_faces")
     check_budget(max_points, "max_points")
+    obj = coerce(obj)  # trimesh, Open3D, PyVista objects
+    if not isinstance(obj, (Mesh, PointCloud)):
+        obj = PointCloud(as_points(obj))
     if up not in ("x", "y", "z"):
         raise ScanmeshError(f"up must be 'x', 'y' or 'z', got {up!r}")
     if len(obj.points) == 0:
