@@ -505,3 +505,9 @@ def test_attributes_of_other_formats_round_trip_and_nan_is_refused(tmp_path):
     with pytest.raises(ScanmeshError, match="'confidence' has NaN"):
         scanmesh.write(tmp_path / "nan.e57", bad)
     assert not (tmp_path / "nan.e57").exists()
+
+
+def test_cli_view_shows_every_scan_of_a_site(tmp_path, capsys):
+    path, scans, _ = _site(tmp_path, np.random.default_rng(9))
+    assert _cli(["view", str(path), "--no-open", "-o", str(tmp_path / "site.html")]) == 0
+    assert f"{sum(len(s.points) for s in scans):,} points" in capsys.readouterr().err

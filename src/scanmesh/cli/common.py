@@ -104,7 +104,7 @@ def concatenated(scans):
     from ..geometry import PointCloud
 
     if len(scans) == 1:
-        return scans[0]
+        return scans[0]  # a Mesh too
     joined = lambda arrays: None if any(a is None for a in arrays) else np.concatenate(arrays)  # noqa: E731
     colours = [s.colors for s in scans]
     if any(c is not None and c.shape[1] != colours[0].shape[1] for c in colours if colours[0] is not None):
