@@ -138,11 +138,22 @@ def main(argv: list[str]) -> None:
         out_ours, out_theirs = Path(folder) / "w_scanmesh.e57", Path(folder) / "w_pye57.e57"
         times, _ = interleaved({"scanmesh": lambda: write_scanmesh(out_ours, cloud), "pye57": lambda: write_pye57(out_theirs, raw)},
                                args.repeats)
-        print("\n| write | scanmesh (float64) | pye57 write_scan_raw (float32) | scanmesh / pye57 |")
+        print("\n| write | scanmesh | pye57 write_scan_raw (float32) | scanmesh / pye57 |")
         print("|---|---:|---:|---:|")
-        print(f"| {len(cloud.points):,} pts, colour, intensity, grid | {fmt_time(times['scanmesh'])} "
+        print(f"| {len(cloud.points):,} pts, colour, intensity, grid (scanmesh: float64) | {fmt_time(times['scanmesh'])} "
               f"({out_ours.stat().st_size:,} B) | {fmt_time(times['pye57'])} ({out_theirs.stat().st_size:,} B) "
               f"| {times['scanmesh'] / times['pye57']:.2f} |")
+        if PUMP.exists():
+            import pye57
+
+            import scanmesh
+
+            pump, pump_raw = scanmesh.read(PUMP), pye57.E57(str(PUMP)).read_scan_raw(0)
+            times, _ = interleaved({"scanmesh": lambda: write_scanmesh(out_ours, pump), "pye57": lambda: write_pye57(out_theirs, pump_raw)},
+                                   args.repeats)
+            print(f"| the pump as read (scanmesh: its 1e-6 m scaled integers) | {fmt_time(times['scanmesh'])} "
+                  f"({out_ours.stat().st_size:,} B) | {fmt_time(times['pye57'])} ({out_theirs.stat().st_size:,} B) "
+                  f"| {times['scanmesh'] / times['pye57']:.2f} |")
 
 
 if __name__ == "__main__":

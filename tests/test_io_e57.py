@@ -97,6 +97,14 @@ def test_pump_round_trip_is_exact(tmp_path):
     np.testing.assert_array_equal(back.grid, cloud.grid)
     np.testing.assert_array_equal(back.attributes["intensity"], cloud.attributes["intensity"])
     assert back.metadata["name"] == "pumpA"
+    # its coordinates stay the scaled integers (1e-6 m) they were: the file does not grow
+    assert cloud.metadata["coordinate_scales"] == [(1e-6, 0.0)] * 3 == back.metadata["coordinate_scales"]
+    assert out.stat().st_size <= PUMP.stat().st_size
+    moved = cloud.with_(points=cloud.points + 1e-7 * np.pi)  # off the grid: written as float64, still exact
+    scanmesh.write(tmp_path / "moved.e57", moved)
+    again = scanmesh.read(tmp_path / "moved.e57")
+    np.testing.assert_array_equal(again.points, moved.points)
+    assert "coordinate_scales" not in again.metadata
 
 
 # --- several scans with known poses ----------------------------------------------------

@@ -27,7 +27,9 @@ as Cartesian (``cartesianX/Y/Z``) or spherical (``sphericalRange``, ``sphericalA
   attributes E57 has no name for, come back as ``NAME``); fields of other types are
   named in ``metadata["skipped_fields"]``.
 
-Writing keeps a cloud's points in double precision (pye57's own writer stores float32),
+Writing keeps a cloud's points in double precision (pye57's own writer stores float32) —
+as the scaled integers they were read from when a cloud read from E57 still lies on that
+grid bit for bit (``metadata["coordinate_scales"]``), so such a file keeps its size —
 its colours (RGB; an alpha channel has no E57 field and is dropped), normals, numeric
 attributes and grid (as ``rowIndex`` / ``columnIndex``, when every
 point is in the grid), and its scanner pose: the pose is ``metadata["pose"]`` for a
@@ -265,6 +267,9 @@ def _read_scan(lib, image, node, path, k: int, count: int, file_size: int, *, ap
     metadata["pose"] = pose
     metadata["pose_applied"] = apply_pose
     identity = np.array_equal(pose, np.eye(4))
+    scales = _coordinate_scales(lib, prototype) if coordinates is _CARTESIAN else None
+    if scales is not None and (identity or not apply_pose):
+        metadata["coordinate_scales"] = scales
     if apply_pose and not identity:
         xyz = xyz @ pose[:3, :3].T + pose[:3, 3]
         normals = None if normals is None else normals @ pose[:3, :3].T
@@ -275,6 +280,34 @@ def _read_scan(lib, image, node, path, k: int, count: int, file_size: int, *, ap
         # finish() dropped NaN points after the invalid ones: compose the record indices
         cloud = cloud.with_(metadata={**cloud.metadata, "kept": keep[cloud.metadata["kept"]]})
     return cloud
+
+
+def _coordinate_scales(lib, prototype) -> list[tuple[float, float]] | None:
+    """``(scale, offset)`` of each of cartesianX/Y/Z when all three are scaled integers, else None."""
+    out = []
+    for name in _CARTESIAN:
+        child = prototype.get(name)
+        if child.type() != lib.E57_SCALED_INTEGER:
+            return None
+        node = lib.ScaledIntegerNode(child)
+        out.append((float(node.scale()), float(node.offset())))
+    return out
+
+
+def _on_grid(local: np.ndarray, scales) -> list[np.ndarray] | None:
+    """The raw integers of ``local (n, 3)`` on the scaled-integer grid ``scales`` when
+    ``raw * scale + offset`` (what libE57Format computes) gives every coordinate back bit
+    for bit, else None."""
+    raws = []
+    for axis, (scale, offset) in enumerate(scales):
+        if not scale > 0:
+            return None
+        with np.errstate(all="ignore"):
+            raw = np.rint((local[:, axis] - offset) / scale)
+        if not (np.abs(raw).max() < 2.0**62 and np.array_equal(raw * scale + offset, local[:, axis])):
+            return None
+        raws.append(raw.astype(np.int64))
+    return raws
 
 
 def _read_columns(lib, image, points_node, fields: dict[str, str], coordinates, n: int, path, k: int) -> dict[str, np.ndarray]:
@@ -442,14 +475,17 @@ def _plan(path, cloud: PointCloud, k: int) -> dict:
     grid_index = None
     if cloud.grid is not None:
         filled = cloud.grid[cloud.grid >= 0]
-        if len(filled) == len(cloud.points) and np.array_equal(np.sort(filled), np.arange(len(cloud.points))):
+        if len(filled) == len(cloud.points) and np.bincount(filled, minlength=len(filled)).max() == 1:  # each point once
             row0, col0 = (int(v) for v in cloud.metadata.get("grid_origin", (0, 0)))
             r, c = np.nonzero(cloud.grid >= 0)
             rows, columns = np.empty(len(filled), np.int64), np.empty(len(filled), np.int64)
             rows[filled], columns[filled] = r + row0, c + col0
             height, width = cloud.grid.shape
             grid_index = (rows, columns, (row0, row0 + height - 1), (col0, col0 + width - 1))
-    return {"local": local, "pose": pose, "normals": normals, "colors": cloud.colors, "attributes": attributes, "grid": grid_index}
+    scales = cloud.metadata.get("coordinate_scales")
+    raw = _on_grid(local, scales) if scales is not None and local is cloud.points else None
+    return {"local": local, "pose": pose, "normals": normals, "colors": cloud.colors, "attributes": attributes, "grid": grid_index,
+            "scaled": None if raw is None else dict(zip(_CARTESIAN, zip(raw, scales)))}
 
 
 def _write_scan(lib, image, data3d, plan: dict, name: str) -> None:
@@ -474,7 +510,8 @@ def _write_scan(lib, image, data3d, plan: dict, name: str) -> None:
     pose_node.set("translation", translation)
     scan.set("pose", pose_node)
 
-    columns: dict[str, np.ndarray] = {c: local[:, i] for i, c in enumerate(_CARTESIAN)}
+    scaled = plan["scaled"] or {}
+    columns: dict[str, np.ndarray] = {c: scaled[c][0] if c in scaled else local[:, i] for i, c in enumerate(_CARTESIAN)}
     if plan["colors"] is not None:
         columns.update({c: plan["colors"][:, i] for i, c in enumerate(_COLORS)})
         limits = lib.StructureNode(image)
@@ -504,7 +541,10 @@ def _write_scan(lib, image, data3d, plan: dict, name: str) -> None:
     integer = {}
     for field, values in columns.items():
         integer[field] = values.dtype.kind in "biu"
-        if integer[field]:
+        if field in scaled:  # raw integers, as the source file stored them
+            (scale, offset), lo_i, hi_i = scaled[field][1], int(values.min()), int(values.max())
+            prototype.set(field, lib.ScaledIntegerNode(image, lo_i, lo_i, hi_i, scale, offset))
+        elif integer[field]:
             lo_i, hi_i = extent.get(field, (int(values.min()), int(values.max())))
             prototype.set(field, lib.IntegerNode(image, lo_i, lo_i, hi_i))
         else:
@@ -519,7 +559,7 @@ def _write_scan(lib, image, data3d, plan: dict, name: str) -> None:
     staging = {field: np.empty(chunk, np.longlong if integer[field] else np.float64) for field in columns}
     buffers = lib.VectorSourceDestBuffer()
     for field, array in staging.items():
-        buffers.append(lib.SourceDestBuffer(image, field, array, chunk, True, True))
+        buffers.append(lib.SourceDestBuffer(image, field, array, chunk, True, field not in scaled))
     writer = points.writer(buffers)
     with Progress(f"writing {name}", total=n) as progress:
         for start in range(0, n, chunk):
