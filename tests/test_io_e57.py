@@ -179,32 +179,62 @@ def test_file_written_by_pye57_reads_with_its_pose(tmp_path):
     assert ours.metadata["name"] == "by pye57"
 
 
-def _write_spherical(path, r, azimuth, elevation, state, rows, cols):
-    """A one-scan E57 in spherical coordinates with an invalid-state field and a grid, through libE57Format."""
-    e57 = pye57.E57(str(path), mode="w")
+def _raw_scan(e57, fields: dict, *, name="raw", pose=None):
+    """Add a scan to the open pye57 writer ``e57`` through libE57Format: ``fields`` maps a field
+    name to its values, doubles (with their range), integers (with theirs) or, for
+    ``("float", values)``, a FloatNode of the default range (the whole double range)."""
     image = e57.image_file
     scan = libe57.StructureNode(image)
-    scan.set("guid", libe57.StringNode(image, "{00000000-0000-0000-0000-000000000001}"))
-    scan.set("name", libe57.StringNode(image, "spherical"))
+    scan.set("guid", libe57.StringNode(image, f"{{00000000-0000-0000-0000-{len(e57.data3d):012d}}}"))
+    scan.set("name", libe57.StringNode(image, name))
+    if pose is not None:  # (w, x, y, z), (tx, ty, tz) as written, unnormalized
+        node, rotation, translation = libe57.StructureNode(image), libe57.StructureNode(image), libe57.StructureNode(image)
+        for key, value in zip("wxyz", pose[0]):
+            rotation.set(key, libe57.FloatNode(image, float(value)))
+        for key, value in zip("xyz", pose[1]):
+            translation.set(key, libe57.FloatNode(image, float(value)))
+        node.set("rotation", rotation)
+        node.set("translation", translation)
+        scan.set("pose", node)
     prototype = libe57.StructureNode(image)
-    for name in ("sphericalRange", "sphericalAzimuth", "sphericalElevation"):
-        prototype.set(name, libe57.FloatNode(image, 0.0, libe57.E57_DOUBLE, -10.0, 10.0))
-    prototype.set("sphericalInvalidState", libe57.IntegerNode(image, 0, 0, 2))
-    prototype.set("rowIndex", libe57.IntegerNode(image, 0, 0, int(rows.max())))
-    prototype.set("columnIndex", libe57.IntegerNode(image, 0, 0, int(cols.max())))
+    arrays = {}
+    for field, values in fields.items():
+        default_range = isinstance(values, tuple)
+        values = np.asarray(values[1] if default_range else values)
+        if default_range:
+            prototype.set(field, libe57.FloatNode(image, 0.0))
+        elif values.dtype.kind == "f":
+            lo = float(values.min(initial=0.0))
+            hi = float(values.max(initial=0.0))
+            prototype.set(field, libe57.FloatNode(image, lo, libe57.E57_DOUBLE, lo, hi))
+        else:
+            prototype.set(field, libe57.IntegerNode(image, 0, min(0, int(values.min(initial=0))), max(1, int(values.max(initial=0)))))
+        arrays[field] = np.ascontiguousarray(values, np.float64 if values.dtype.kind == "f" else np.longlong)
     points = libe57.CompressedVectorNode(image, prototype, libe57.VectorNode(image, True))
     scan.set("points", points)
     e57.data3d.append(scan)
-    columns = {"sphericalRange": r, "sphericalAzimuth": azimuth, "sphericalElevation": elevation,
-               "sphericalInvalidState": state, "rowIndex": rows, "columnIndex": cols}
-    buffers = libe57.VectorSourceDestBuffer()
-    arrays = {k: np.ascontiguousarray(v, np.float64 if v.dtype.kind == "f" else np.longlong) for k, v in columns.items()}
-    for name, array in arrays.items():
-        buffers.append(libe57.SourceDestBuffer(image, name, array, len(r), True, True))
-    writer = points.writer(buffers)
-    writer.write(len(r))
-    writer.close()
-    image.close()
+    n = len(next(iter(arrays.values())))
+    if n:
+        buffers = libe57.VectorSourceDestBuffer()
+        for field, array in arrays.items():
+            buffers.append(libe57.SourceDestBuffer(image, field, array, n, True, True))
+        writer = points.writer(buffers)
+        writer.write(n)
+        writer.close()
+
+
+def _write_raw(path, *scans):
+    """An E57 file of ``scans``, each ``(fields, options)`` for :func:`_raw_scan`."""
+    e57 = pye57.E57(str(path), mode="w")
+    for fields, options in scans:
+        _raw_scan(e57, fields, **options)
+    e57.image_file.close()
+
+
+def _write_spherical(path, r, azimuth, elevation, state, rows, cols):
+    """A one-scan E57 in spherical coordinates with an invalid-state field and a grid."""
+    _write_raw(path, ({"sphericalRange": r, "sphericalAzimuth": azimuth, "sphericalElevation": elevation,
+                       "sphericalInvalidState": state, "rowIndex": rows, "columnIndex": cols}, {"name": "spherical"}))
 
 
 def test_spherical_coordinates_and_invalid_points(tmp_path):
@@ -235,6 +265,71 @@ def test_grid_collisions_keep_the_first_point(tmp_path):
     cloud = scanmesh.read(path)
     assert cloud.metadata["grid_collisions"] == 1 and len(cloud.points) == 5
     np.testing.assert_array_equal(cloud.grid, [[0, 1], [2, 3]])
+
+
+def test_multi_return_scan_written_back_keeps_every_row_and_column(tmp_path):
+    rows, cols = np.array([0, 0, 1, 1, 1]), np.array([0, 1, 0, 1, 1])
+    _write_spherical(tmp_path / "tr.e57", np.full(5, 3.0), np.radians(cols * 1.0), np.radians(rows * 1.0), np.zeros(5, np.int64), rows, cols)
+    cloud = scanmesh.read(tmp_path / "tr.e57")
+    np.testing.assert_array_equal(cloud.attributes["rowIndex"], rows)
+    scanmesh.write(tmp_path / "again.e57", cloud)
+    again = scanmesh.read(tmp_path / "again.e57")
+    assert again.metadata["grid_collisions"] == 1
+    np.testing.assert_array_equal(again.grid, cloud.grid)
+    np.testing.assert_array_equal(again.attributes["columnIndex"], cols)
+
+
+def _cartesian(n, seed=0):
+    xyz = np.random.default_rng(seed).random((n, 3))
+    return {"cartesianX": xyz[:, 0], "cartesianY": xyz[:, 1], "cartesianZ": xyz[:, 2]}
+
+
+def test_empty_and_invalid_scans_are_left_out_of_a_site(tmp_path, capsys):
+    path = tmp_path / "gaps.e57"
+    invalid = {**_cartesian(20, 1), "cartesianInvalidState": np.full(20, 2)}
+    empty = {"cartesianX": np.empty(0), "cartesianY": np.empty(0), "cartesianZ": np.empty(0)}
+    _write_raw(path, (empty, {"name": "empty"}), (_cartesian(50), {"name": "a"}), (invalid, {"name": "invalid"}),
+               (_cartesian(30, 2), {"name": "b"}))
+    clouds = scanmesh.read_scans(path)
+    assert [c.metadata["name"] for c in clouds] == ["a", "b"] and [c.metadata["scan"] for c in clouds] == [1, 3]
+    assert clouds[0].metadata["empty_scans"] == [0, 2]
+    assert scanmesh.read(path).metadata["name"] == "a"  # the first scan that holds points
+    for k, reason in ((0, "holds no points"), (2, "every point is marked invalid")):
+        with pytest.raises(ScanmeshError, match=reason):
+            scanmesh.read(path, scan=k)
+    assert len(scanmesh.read(path, scan=3).points) == 30
+    assert _cli(["convert", str(path), str(tmp_path / "b.ply"), "--scan", "3", "-q"]) == 0
+    assert _cli(["info", str(path), "--no-spacing"]) == 0
+    out = capsys.readouterr().out
+    assert "1: 'a' 50 points" in out and "3: 'b' 30 points" in out and "scans 0, 2 hold no valid point" in out
+    with pytest.raises(ScanmeshError, match="none of the file's 2 scans"):
+        p = tmp_path / "none.e57"
+        _write_raw(p, (empty, {}), (invalid, {}))
+        scanmesh.read_scans(p)
+
+
+def test_float_colours_without_limits_and_a_four_digit_pose(tmp_path):
+    """Colours stored as floats of the default range are scaled by their values (0..1 here);
+    a pose written with 4 digits (norm 0.99999) reads, normalized, as pye57 reads it."""
+    rgb = np.array([[0.0, 0.5, 1.0], [1.0, 0.25, 0.0]])
+    fields = {**_cartesian(2), **{c: ("float", rgb[:, i]) for i, c in enumerate(("colorRed", "colorGreen", "colorBlue"))}}
+    path = tmp_path / "float_rgb.e57"
+    _write_raw(path, (fields, {"pose": ((0.7071, 0.0, 0.0, 0.7071), (1.0, 2.0, 3.0))}))
+    cloud = scanmesh.read(path)
+    np.testing.assert_array_equal(cloud.colors, np.rint(rgb * 255).astype(np.uint8))
+    theirs = pye57.E57(str(path)).read_scan(0, transform=True, ignore_missing_fields=True)
+    np.testing.assert_allclose(cloud.points[:, 0], theirs["cartesianX"], atol=1e-12)
+    bad = tmp_path / "bad_pose.e57"
+    _write_raw(bad, (_cartesian(2), {"pose": ((0.9, 0.0, 0.0, 0.0), (0.0, 0.0, 0.0))}))
+    with pytest.raises(FormatError, match="no rotation"):
+        scanmesh.read(bad)
+
+
+def test_write_scans_refuses_a_mesh_with_faces(tmp_path):
+    mesh = scanmesh.Mesh(np.eye(3), [[0, 1, 2]])
+    with pytest.raises(ScanmeshError, match="points only"):
+        scanmesh.write_scans(tmp_path / "m.e57", [mesh.to_cloud(), mesh])
+    assert not (tmp_path / "m.e57").exists()
 
 
 # --- malformed files -------------------------------------------------------------------

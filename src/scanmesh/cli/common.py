@@ -83,7 +83,8 @@ def read_scan_inputs(args, paths: list[str], *, apply_pose: bool = True) -> list
             options["apply_pose"] = apply_pose
         scans = read_scans(path, **options)
         name = Path(path).name
-        out += [(name if len(scans) == 1 else f"{name}[{k}]", scan) for k, scan in enumerate(scans)]
+        several = len(scans) > 1 or scans[0].metadata.get("scans", 1) > 1
+        out += [(f"{name}[{scan.metadata.get('scan', k)}]" if several else name, scan) for k, scan in enumerate(scans)]
     return out
 
 

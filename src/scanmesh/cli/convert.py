@@ -24,22 +24,20 @@ def add_arguments(parser) -> None:
 def run(args) -> int:
     import time
 
-    from ..io import write
+    from ..errors import ScanmeshError
+    from ..io import read, write
     from ..io.registry import extension, read_scans, write_scans
     from .common import check_output, concatenated, read_input, summary
 
     check_output(args.output, [args.input])
     start = time.perf_counter()
     note = ""
+    if args.scan is not None and extension(args.input) != ".e57" and args.scan != 0:
+        raise ScanmeshError(f"--scan {args.scan}: {extension(args.input)} files hold one scan", path=args.input)
     if extension(args.input) == ".e57":
         to_e57 = extension(args.output) == ".e57"
-        scans = read_scans(args.input, drop_invalid=args.drop_invalid, apply_pose=not to_e57)
-        if args.scan is not None:
-            if not 0 <= args.scan < len(scans):
-                from ..errors import ScanmeshError
-
-                raise ScanmeshError(f"--scan {args.scan}: the file holds {len(scans)} scans (0..{len(scans) - 1})", path=args.input)
-            scans = [scans[args.scan]]
+        options = {"drop_invalid": args.drop_invalid, "apply_pose": not to_e57}
+        scans = read_scans(args.input, **options) if args.scan is None else [read(args.input, scan=args.scan, **options)]
         if to_e57:
             write_scans(args.output, scans)
             obj = None

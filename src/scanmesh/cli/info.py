@@ -68,7 +68,9 @@ def describe(path: str, *, spacing: bool = True, drop_invalid: bool = False) -> 
     if grid is not None:
         info["grid"] = {"height": grid.shape[0], "width": grid.shape[1], "filled": int((grid >= 0).sum())}
     if "scans" in obj.metadata:
-        info["scans"] = _scans(path, obj, drop_invalid=drop_invalid)
+        info["scans"], empty = _scans(path, obj, drop_invalid=drop_invalid)
+        if empty:
+            info["empty_scans"] = empty
     if spacing:
         info.update(spacing_stats(pts))
     for key in ("encoding", "comments", "elements", "dropped_invalid", "origin"):
@@ -78,21 +80,22 @@ def describe(path: str, *, spacing: bool = True, drop_invalid: bool = False) -> 
     return info
 
 
-def _scans(path: str, first, *, drop_invalid: bool) -> list[dict]:
-    """Name, point count, grid and scanner position (in the common frame) of each scan of a file holding several (E57)."""
+def _scans(path: str, first, *, drop_invalid: bool) -> tuple[list[dict], list[int]]:
+    """Name, point count, grid and scanner position (in the common frame) of each scan of a
+    file holding several (E57); and the indices of the scans with no valid point."""
     from ..io.registry import read_scans
 
     scans = [first] if first.metadata["scans"] == 1 else read_scans(path, drop_invalid=drop_invalid)
     out = []
     for k, scan in enumerate(scans):
-        entry = {"scan": k, "name": scan.metadata.get("name", ""), "points": len(scan.points)}
+        entry = {"scan": scan.metadata.get("scan", k), "name": scan.metadata.get("name", ""), "points": len(scan.points)}
         if scan.grid is not None:
             entry["grid"] = [scan.grid.shape[1], scan.grid.shape[0]]
         if scan.metadata.get("invalid"):
             entry["invalid"] = scan.metadata["invalid"]
         entry["position"] = scan.metadata["pose"][:3, 3].tolist()
         out.append(entry)
-    return out
+    return out, list(scans[0].metadata.get("empty_scans", []))
 
 
 def _text(info: dict) -> str:
@@ -113,12 +116,15 @@ def _text(info: dict) -> str:
             f" {info['duplicates']:,} exact duplicate points"
         )
     if "scans" in info:
-        lines.append(f"  {len(info['scans'])} scan{'s' if len(info['scans']) > 1 else ''} (the counts above are scan 0's):")
+        lines.append(f"  {len(info['scans'])} scan{'s' if len(info['scans']) > 1 else ''} (the counts above are scan "
+                     f"{info['scans'][0]['scan']}'s):")
         for scan in info["scans"]:
             grid = f", grid {scan['grid'][0]} x {scan['grid'][1]}" if "grid" in scan else ""
             invalid = f", {scan['invalid']:,} invalid left out" if "invalid" in scan else ""
             where = "(" + ", ".join(f"{x:.6g}" for x in scan["position"]) + ")"
             lines.append(f"    {scan['scan']}: {scan['name']!r} {scan['points']:,} points{grid}{invalid}, scanner at {where}")
+        if info.get("empty_scans"):
+            lines.append(f"    scans {', '.join(map(str, info['empty_scans']))} hold no valid point (left out)")
     if "elements" in info:
         lines.append("  elements " + ", ".join(f"{k} {v:,}" for k, v in info["elements"].items()))
     if "encoding" in info:

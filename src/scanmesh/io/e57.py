@@ -10,6 +10,8 @@ as Cartesian (``cartesianX/Y/Z``) or spherical (``sphericalRange``, ``sphericalA
   (``sphericalInvalidState``) is not 0 (1: a direction without a range, 2: no return)
   is left out; ``metadata["invalid"]`` counts them and ``metadata["kept"]`` gives the
   record index of every point kept (when any was left out).
+- a scan with no valid point is left out of :func:`read_scans` (its index in every other
+  scan's ``metadata["empty_scans"]``); asked for alone (``read(scan=k)``) it is an error.
 - pose: applied by default (points in the common frame, ``viewpoint`` = the pose: the
   scanner sits at its scanner frame's origin); with ``apply_pose=False`` the points stay
   in scanner coordinates and ``viewpoint`` is the identity. Either way
@@ -21,7 +23,8 @@ as Cartesian (``cartesianX/Y/Z``) or spherical (``sphericalRange``, ``sphericalA
   is the point's index, over the rows and columns the kept points use (``row0``,
   ``column0`` in ``metadata["grid_origin"]``). A cell hit by several points (several
   returns of one pulse) keeps the first; ``metadata["grid_collisions"]`` counts the
-  others, which stay in the cloud.
+  others, which stay in the cloud, and every record's ``rowIndex`` / ``columnIndex``
+  is then kept as attributes too (so that writing the cloud back keeps them all).
 - every other numeric point field (``intensity``, ``timeStamp``, ``returnIndex`` ...) ->
   an attribute of its E57 name (``scanmesh:NAME`` fields, which this writer uses for
   attributes E57 has no name for, come back as ``NAME``); fields of other types are
@@ -35,7 +38,11 @@ attributes and grid (as ``rowIndex`` / ``columnIndex``, when every
 point is in the grid), and its scanner pose: the pose is ``metadata["pose"]`` for a
 cloud read with ``apply_pose=False``, else its ``viewpoint`` (the points are then stored
 in that scanner frame, as E57 expects: reading them back with the pose applied agrees
-with the original to a few units in the last place), else the identity.
+with the original to a few units in the last place), else the identity. Not written:
+attributes that are not one number per point (vectors, strings), a grid that does not
+hold every point (unless every point's ``rowIndex`` / ``columnIndex`` attribute is there),
+a mesh's faces (refused, as E57 holds points). Numbers are written as E57 integers
+(int64 on reading) or doubles: a float32 or uint16 attribute comes back as float64 or int64.
 """
 
 from __future__ import annotations
@@ -54,6 +61,9 @@ from .atomic import atomic_path
 from .validate import finish
 
 _HINT = "pip install scanmesh[e57]"
+# exporters write poses with as few as 4 digits (w = z = 0.7071: norm 0.99999); the
+# quaternion is normalized, and only one further off than this is refused
+QUATERNION_TOLERANCE = 1e-3
 _HEADER_BYTES = 48  # signature, version, physical length, XML offset and length, page size
 CHUNK = 1 << 18  # points per read or write call: 2 MB per float64 field
 _CARTESIAN = ("cartesianX", "cartesianY", "cartesianZ")
@@ -94,13 +104,14 @@ def _format_error(path, exc) -> FormatError:
 # --- reading ---------------------------------------------------------------------------
 
 
-def read(path, *, scan: int = 0, apply_pose: bool = True, drop_invalid: bool = False) -> PointCloud:
-    """One scan of the E57 file at ``path`` (the first by default) as a :class:`PointCloud`.
+def read(path, *, scan: int | None = None, apply_pose: bool = True, drop_invalid: bool = False) -> PointCloud:
+    """One scan of the E57 file at ``path`` as a :class:`PointCloud`: scan ``scan``, by default
+    the first that holds a valid point.
 
     ``metadata["scans"]`` is the number of scans in the file and ``metadata["scan"]``
     this one's index; see the module doc for the mapping and :func:`read_scans` for all.
     """
-    return _read(path, [scan], apply_pose=apply_pose, drop_invalid=drop_invalid)[0]
+    return _read(path, None if scan is None else [scan], apply_pose=apply_pose, drop_invalid=drop_invalid, first=scan is None)[0]
 
 
 def read_scans(path, *, apply_pose: bool = True, drop_invalid: bool = False) -> list[PointCloud]:
@@ -108,7 +119,8 @@ def read_scans(path, *, apply_pose: bool = True, drop_invalid: bool = False) -> 
     return _read(path, None, apply_pose=apply_pose, drop_invalid=drop_invalid)
 
 
-def _read(path, which: list[int] | None, *, apply_pose: bool, drop_invalid: bool) -> list[PointCloud]:
+def _read(path, which: list[int] | None, *, apply_pose: bool, drop_invalid: bool, first: bool = False) -> list[PointCloud]:
+    """The scans ``which`` (None: every scan that holds a valid point, or with ``first`` the first of them)."""
     lib = _libe57(path)
     size = os.path.getsize(path)
     with open(path, "rb") as handle:
@@ -133,20 +145,36 @@ def _read(path, which: list[int] | None, *, apply_pose: bool, drop_invalid: bool
         count = scans.childCount()
         if count == 0:
             raise InvalidDataError("the file holds no scans", path=str(path), hint="nothing to work on")
-        if which is None:
-            which = list(range(count))
+        every = which is None
+        which = list(range(count)) if every else which
         for k in which:
             if not 0 <= k < count:
                 raise InvalidDataError(f"scan {k} asked for; the file holds {count} (0..{count - 1})", path=str(path))
-        return [
-            _read_scan(lib, image, lib.StructureNode(scans.get(k)), path, k, count, size,
-                       apply_pose=apply_pose, drop_invalid=drop_invalid)
-            for k in which
-        ]
+        clouds, empty = [], []
+        for k in which:
+            try:
+                clouds.append(_read_scan(lib, image, lib.StructureNode(scans.get(k)), path, k, count, size,
+                                         apply_pose=apply_pose, drop_invalid=drop_invalid))
+            except _EmptyScan as exc:
+                if not every:
+                    raise InvalidDataError(str(exc), path=str(path), hint="nothing to work on") from None
+                empty.append(k)
+                continue
+            if first:
+                break
+        if not clouds:
+            raise InvalidDataError(f"none of the file's {count} scans holds a valid point", path=str(path), hint="nothing to work on")
+        if empty:
+            clouds = [c.with_(metadata={**c.metadata, "empty_scans": empty}) for c in clouds]
+        return clouds
     except lib.E57Exception as exc:
         raise _format_error(path, exc) from None
     finally:
         image.close()
+
+
+class _EmptyScan(Exception):
+    """A scan with no valid point: skipped when every scan is read, an error when it alone is asked for."""
 
 
 def _field_bits(lib, node) -> tuple[str, int] | None:
@@ -173,7 +201,7 @@ def _pose(lib, node, path, k: int) -> np.ndarray:
     t = [_number(lib, node, f"pose/translation/{c}", 0.0) for c in "xyz"]
     q = np.array([x, y, z, w])
     norm = float(np.linalg.norm(q))
-    if not (np.isfinite(q).all() and np.isfinite(t).all() and abs(norm - 1.0) < 1e-6):
+    if not (np.isfinite(q).all() and np.isfinite(t).all() and abs(norm - 1.0) < QUATERNION_TOLERANCE):
         raise FormatError(f"scan {k}: its pose is no rotation (quaternion {[w, x, y, z]}, norm {norm:.9g}) "
                           f"and translation {t}", path=str(path), hint="fix the scan's pose where the file was made")
     return rigid(quaternion_to_matrix(q), t)
@@ -227,7 +255,7 @@ def _read_scan(lib, image, node, path, k: int, count: int, file_size: int, *, ap
         raise FormatError(f"scan {k} claims {n:,} points of at least {max(bits, 8)} bits each, more than the file's "
                           f"{file_size:,} bytes hold", path=str(path), hint="the file is truncated or corrupt")
     if n == 0:
-        raise InvalidDataError(f"scan {k} holds no points", path=str(path), hint="nothing to work on")
+        raise _EmptyScan(f"scan {k} holds no points")
     columns = _read_columns(lib, image, points_node, fields, coordinates, n, path, k)
     xyz = columns.pop("_xyz")
     if coordinates is _SPHERICAL:
@@ -254,7 +282,7 @@ def _read_scan(lib, image, node, path, k: int, count: int, file_size: int, *, ap
             xyz = xyz[keep]
             columns = {name: column[keep] for name, column in columns.items()}
     if len(xyz) == 0:
-        raise InvalidDataError(f"scan {k}: every point is marked invalid", path=str(path), hint="nothing to work on")
+        raise _EmptyScan(f"scan {k}: every point is marked invalid")
     colors = None
     if all(c in columns for c in _COLORS):
         colors = np.stack([_to_byte(lib, prototype, node, c, columns.pop(c)) for c in _COLORS], axis=1)
@@ -262,7 +290,10 @@ def _read_scan(lib, image, node, path, k: int, count: int, file_size: int, *, ap
     grid = None
     if all(c in columns for c in _GRID):
         bounds = [_number(lib, node, f"indexBounds/{c}", np.nan) for c in ("rowMinimum", "rowMaximum", "columnMinimum", "columnMaximum")]
-        grid = _grid(columns.pop("rowIndex"), columns.pop("columnIndex"), bounds, metadata)
+        rows, cols = columns.pop("rowIndex"), columns.pop("columnIndex")
+        grid = _grid(rows, cols, bounds, metadata)
+        if grid is None or "grid_collisions" in metadata:  # the grid cannot say every record's place: keep them
+            columns["rowIndex"], columns["columnIndex"] = rows, cols
     pose = _pose(lib, node, path, k)
     metadata["pose"] = pose
     metadata["pose_applied"] = apply_pose
@@ -350,7 +381,8 @@ def _read_columns(lib, image, points_node, fields: dict[str, str], coordinates, 
 def _to_byte(lib, prototype, node, name: str, values: np.ndarray) -> np.ndarray:
     """Colour values as uint8: as they are when the colour's limits (the scan's
     ``colorLimits``, else the field's own range) lie within 0..255, else scaled from those
-    limits to 0..255 (16-bit and 0..1 colours)."""
+    limits to 0..255 (16-bit and 0..1 colours). A float field with no limits of its own
+    is taken as 0..1, 0..255 or 0..65535 by its largest value."""
     field = prototype.get(name)
     if node.isDefined(f"colorLimits/{name}Maximum"):
         lo, hi = _number(lib, node, f"colorLimits/{name}Minimum", 0.0), _number(lib, node, f"colorLimits/{name}Maximum", 255.0)
@@ -360,6 +392,9 @@ def _to_byte(lib, prototype, node, name: str, values: np.ndarray) -> np.ndarray:
         lo, hi = lib.FloatNode(field).minimum(), lib.FloatNode(field).maximum()
     else:
         lo, hi = 0.0, 255.0
+    if not hi - lo < 65536:  # a float field's default range (the whole double range): the values decide
+        top = float(values.max(initial=0.0))
+        lo, hi = 0.0, 1.0 if top <= 1 else 255.0 if top <= 255 else 65535.0
     if lo >= 0 and hi <= 255 and (hi > 1 or field.type() == lib.E57_INTEGER):
         return np.clip(values, 0, 255).astype(np.uint8)
     return np.clip(np.rint((values - lo) * (255.0 / max(hi - lo, 1e-300))), 0, 255).astype(np.uint8)
@@ -470,10 +505,13 @@ def _plan(path, cloud: PointCloud, k: int) -> dict:
         if values.dtype.kind == "f" and not np.isfinite(values).all():
             raise InvalidDataError(f"scan {k}: attribute {name!r} has NaN or Inf values, which E57 fields cannot hold",
                                    path=str(path), hint="drop or fill them first")
-        standard = name in _FLOAT_FIELDS or name in _INTEGER_FIELDS
+        standard = name in _FLOAT_FIELDS or name in _INTEGER_FIELDS or name in _GRID
         attributes[name if standard else _ATTRIBUTE_PREFIX + name] = values
     grid_index = None
-    if cloud.grid is not None:
+    if all(name in attributes for name in _GRID):  # every record's row and column, as read from a multi-return scan
+        rows, columns = (np.asarray(attributes.pop(name), np.int64) for name in _GRID)
+        grid_index = (rows, columns, (int(rows.min()), int(rows.max())), (int(columns.min()), int(columns.max())))
+    elif cloud.grid is not None:
         filled = cloud.grid[cloud.grid >= 0]
         if len(filled) == len(cloud.points) and np.bincount(filled, minlength=len(filled)).max() == 1:  # each point once
             row0, col0 = (int(v) for v in cloud.metadata.get("grid_origin", (0, 0)))

@@ -107,10 +107,16 @@ def read_scans(path: str | os.PathLike, **options) -> list:
 
 def write_scans(path: str | os.PathLike, clouds, **options) -> None:
     """Write ``clouds`` as the scans of one file (E57), atomically; see :mod:`scanmesh.io.e57`."""
+    from ..geometry import Mesh
+
     module = format_module(path, writing=True)
     if not hasattr(module, "write_scans"):
         raise UnsupportedFormatError(f"{extension(path)} files hold one scan", path=str(path),
                                      hint="write several scans to .e57, or each to a file of its own")
+    clouds = list(clouds)
+    for obj in clouds:
+        if isinstance(obj, Mesh) and len(obj.faces):
+            check_mesh_output(path, len(obj.faces))
     try:
         module.write_scans(path, clouds, **options)
     except OSError as exc:
