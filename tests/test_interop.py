@@ -451,3 +451,28 @@ def test_view_page_write_scans_and_point_functions_take_foreign_and_own_objects(
     np.testing.assert_array_equal(scanmesh.estimate_normals(own), scanmesh.estimate_normals(points))
     np.testing.assert_array_equal(scanmesh.convex_hull_3d(own), scanmesh.convex_hull_3d(points))
     np.testing.assert_array_equal(scanmesh.emst(scanmesh.Mesh(points, np.empty((0, 3), int))).edges, scanmesh.emst(points).edges)
+
+
+def test_scenes_tensor_geometry_and_meshes_alone_in_repair():
+    """trimesh.Scene (what trimesh.load often gives), Open3D's tensor geometry, and
+    make_manifold / fill_holes given one mesh object instead of vertices and faces."""
+    trimesh = pytest.importorskip("trimesh")
+    o3d = pytest.importorskip("open3d")
+    box = trimesh.creation.box()
+    scene = trimesh.Scene([box])
+    np.testing.assert_array_equal(coerce(scene).faces, coerce(box).faces)
+    legacy = o3d.geometry.TriangleMesh.create_box()
+    tensor = o3d.t.geometry.TriangleMesh.from_legacy(legacy)
+    np.testing.assert_array_equal(coerce(tensor).vertices, coerce(legacy).vertices)
+    np.testing.assert_array_equal(coerce(tensor).faces, coerce(legacy).faces)
+    assert scanmesh.quality(tensor).closed
+    mesh = coerce(box)
+    for given in (mesh, box, legacy):
+        faces, _ = scanmesh.make_manifold(given)
+        reference, _ = scanmesh.make_manifold(coerce(given).vertices, coerce(given).faces)
+        np.testing.assert_array_equal(faces, reference)
+    open_box = Mesh(mesh.vertices, mesh.faces[2:])
+    filled, _ = scanmesh.fill_holes(open_box)
+    np.testing.assert_array_equal(filled, scanmesh.fill_holes(open_box.vertices, open_box.faces)[0])
+    with pytest.raises(TypeError, match="expects a mesh"):
+        scanmesh.make_manifold(np.zeros((4, 3)))

@@ -46,8 +46,10 @@ def coerce(obj):
     """``obj`` as a scanmesh Mesh or PointCloud when it is a trimesh, Open3D or PyVista
     geometry, else ``obj`` itself, untouched.
 
-    Converted: ``trimesh.Trimesh`` -> Mesh, ``trimesh.PointCloud`` -> PointCloud;
-    ``open3d.geometry.TriangleMesh`` -> Mesh, ``open3d.geometry.PointCloud`` -> PointCloud;
+    Converted: ``trimesh.Trimesh`` -> Mesh, ``trimesh.PointCloud`` -> PointCloud, a
+    ``trimesh.Scene`` -> its geometry placed and joined (``Scene.to_geometry``);
+    ``open3d.geometry.TriangleMesh`` -> Mesh, ``open3d.geometry.PointCloud`` -> PointCloud,
+    and their tensor-API twins (``open3d.t.geometry``, through ``to_legacy``);
     a ``pyvista.PolyData`` with polygons or strips -> Mesh, any other ``pyvista.DataSet``
     -> PointCloud of its points. A foreign object is recognised by the module of its class
     (or a base class), so nothing is imported unless the object comes from that library.
@@ -70,6 +72,20 @@ def coerce_points(obj):
 
     native = coerce(obj)
     return native.points if isinstance(native, (PointCloud, Mesh)) else obj
+
+
+def coerce_vertices_faces(vertices, faces, caller: str):
+    """``(vertices, faces)`` for the functions taking both: ``faces`` None takes them from
+    ``vertices`` when it is a mesh (scanmesh's or a foreign one), so ``make_manifold(mesh)``
+    works; otherwise ``vertices`` goes through :func:`coerce_points` and ``faces`` is kept."""
+    from ..geometry import Mesh
+
+    if faces is None:
+        mesh = coerce(vertices)
+        if not isinstance(mesh, Mesh):
+            raise TypeError(f"{caller} expects a mesh, or vertices and faces")
+        return mesh.vertices, mesh.faces
+    return coerce_points(vertices), faces
 
 
 def require(library: str, purpose: str):

@@ -92,4 +92,6 @@ def native(obj):
         return mesh_from_open3d(obj)
     if isinstance(obj, o3d.geometry.PointCloud):
         return cloud_from_open3d(obj)
+    if isinstance(obj, (o3d.t.geometry.TriangleMesh, o3d.t.geometry.PointCloud)):  # the tensor API: through the legacy one
+        return native(obj.to_legacy())
     return obj

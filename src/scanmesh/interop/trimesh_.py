@@ -82,4 +82,6 @@ def native(obj):
         return mesh_from_trimesh(obj)
     if isinstance(obj, trimesh.PointCloud):
         return cloud_from_trimesh(obj)
+    if isinstance(obj, trimesh.Scene):  # what trimesh.load gives for many files: its geometry, placed and joined
+        return native(obj.to_geometry())
     return obj

@@ -26,7 +26,7 @@ from numba import njit
 from ..errors import InvalidDataError
 from ..geometry import check_finite, index_dtype, real_points
 from ..graph_kernels import csr_from_edges
-from ..interop import coerce_points
+from ..interop import coerce_vertices_faces
 from ..mesh_topology import as_faces, boundary_loops, edge_faces, is_consistently_oriented, vertex_fans
 from ..row_threads import split_rows
 
@@ -303,13 +303,14 @@ def _fill_all(verts, faces, flat, offsets, limit, face_of_tail, adj_ptr, adj):
 # ----------------------------------------------------------------------------- public API
 
 
-def fill_holes(vertices, faces, *, max_edges: int | None = DEFAULT_MAX_EDGES, checked: bool = False) -> tuple[np.ndarray, HoleReport]:
+def fill_holes(vertices, faces=None, *, max_edges: int | None = DEFAULT_MAX_EDGES, checked: bool = False) -> tuple[np.ndarray, HoleReport]:
     """``faces`` with the boundary loops of at most ``max_edges`` edges closed, and a
     :class:`HoleReport`.
 
     Parameters
     ----------
     vertices : ``(n, 3)`` float, finite (or a trimesh, Open3D or PyVista object: its vertices).
+        A mesh (scanmesh's or one of theirs) with ``faces`` None gives both.
     faces : ``(m, 3)`` int, an oriented manifold (every edge in at most two faces,
         consistently oriented, every vertex one fan) such as
         :func:`~scanmesh.reconstruction.repair.make_manifold` returns; anything else raises
@@ -327,7 +328,8 @@ def fill_holes(vertices, faces, *, max_edges: int | None = DEFAULT_MAX_EDGES, ch
     in order, then the ``a`` new ones. A loop of k edges gets k - 2 faces; each filled
     loop raises the Euler characteristic by one.
     """
-    verts = real_points(coerce_points(vertices), dims=(3,), caller="fill_holes")
+    vertices, faces = coerce_vertices_faces(vertices, faces, "fill_holes")
+    verts = real_points(vertices, dims=(3,), caller="fill_holes")
     check_finite(verts, "fill_holes")
     n = len(verts)
     arr = as_faces(faces, n)

@@ -29,7 +29,7 @@ from numba import njit
 from ..errors import InvalidDataError
 from ..geometry import check_finite, index_dtype, real_points
 from ..graph_kernels import uf_find
-from ..interop import coerce_points
+from ..interop import coerce_vertices_faces
 from ..mesh_topology import as_faces, uf_union
 from ..tie_order import stable_argsort
 
@@ -579,13 +579,14 @@ def _compact(given, faces: np.ndarray, n: int) -> np.ndarray:
     return faces.astype(np.int32)
 
 
-def make_manifold(vertices, faces, *, priority=None) -> tuple[np.ndarray, RepairReport]:
+def make_manifold(vertices, faces=None, *, priority=None) -> tuple[np.ndarray, RepairReport]:
     """An oriented 2-manifold subset of ``faces``, and a :class:`RepairReport`.
 
     Parameters
     ----------
     vertices : ``(n, 3)`` float, finite (or a trimesh, Open3D or PyVista object: its
-        vertices); used for the default priority and the outward test.
+        vertices); used for the default priority and the outward test. A mesh (scanmesh's,
+        trimesh's, Open3D's, PyVista's) with ``faces`` None gives both.
     faces : ``(m, 3)`` int vertex indices, any orientation.
     priority : optional ``(m,)`` float; higher is kept first when faces compete (ties: input
         order). Default: shorter longest edge first.
@@ -599,7 +600,8 @@ def make_manifold(vertices, faces, *, priority=None) -> tuple[np.ndarray, Repair
     outside (positive signed volume, summed in float64 about one of its vertices)
     and open ones keep their input majority orientation.
     """
-    verts = real_points(coerce_points(vertices), dims=(3,), caller="make_manifold")
+    vertices, faces = coerce_vertices_faces(vertices, faces, "make_manifold")
+    verts = real_points(vertices, dims=(3,), caller="make_manifold")
     check_finite(verts, "make_manifold")
     n = len(verts)
     arr = _compact(faces, as_faces(faces, n), n)
