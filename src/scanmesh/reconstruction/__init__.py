@@ -6,14 +6,20 @@
   lift, carve what is not surface (:mod:`.range_scan`);
 - ``"surface"`` — points all around an object: oriented normals, localized tangent-plane
   Delaunay, manifold repair, hole filling (:mod:`.surface`);
-- ``"auto"`` — ``"range"`` when the cloud is organized (a range grid: Stanford range
-  scans, organized PCD frames, synthetic scans), else ``"surface"``. A viewpoint alone
-  does not decide it: every PCD file carries one, closed objects too.
+- ``"spherical"`` — one scan taken from inside a scene (a terrestrial scanner, a rotating
+  line scanner, a spinning LiDAR): triangulate on the sphere of directions about the
+  sensor, lift, carve (:mod:`.spherical`);
+- ``"auto"`` — ``"spherical"`` when the cloud is a range image of its sensor that no
+  central projection holds (:func:`.spherical.surrounds_sensor`: a viewpoint, points more
+  than 80 degrees off their mean direction, and almost none behind another on its ray);
+  else ``"range"`` when the cloud is organized (a range grid: Stanford range scans,
+  organized PCD frames, synthetic scans), else ``"surface"``. A viewpoint alone does not
+  decide it: every PCD file carries one, closed objects too.
 """
 
 from __future__ import annotations
 
-METHODS = ("auto", "range", "surface")
+METHODS = ("auto", "range", "spherical", "surface")
 
 
 def reconstruct(cloud, *, method: str = "auto", quiet: bool = False, **options):
@@ -35,11 +41,17 @@ def reconstruct(cloud, *, method: str = "auto", quiet: bool = False, **options):
     elif not isinstance(cloud, PointCloud):
         cloud = PointCloud(as_points(cloud))
     if method == "auto":
-        method = "range" if cloud.grid is not None else "surface"
+        from .spherical import surrounds_sensor
+
+        method = "spherical" if surrounds_sensor(cloud) else "range" if cloud.grid is not None else "surface"
     if method == "range":
         from .range_scan import reconstruct_range
 
         mesh = reconstruct_range(cloud, quiet=quiet, **options)
+    elif method == "spherical":
+        from .spherical import reconstruct_spherical
+
+        mesh = reconstruct_spherical(cloud, quiet=quiet, **options)
     else:
         from .surface import reconstruct_surface
 

@@ -1,0 +1,309 @@
+"""Scans taken from inside a scene (360 degrees): triangulate on the sensor's sphere of directions, lift, carve.
+
+A terrestrial laser scanner turning on its axis, a rotating line scanner or a spinning
+LiDAR stands inside what it scans: its points surround it, and no single central
+projection holds them (:mod:`.range_scan` takes at most 80 degrees off one axis). Each
+point is still seen along one ray from the sensor, so the scan is a height field over
+the sphere of directions about the sensor:
+
+- **Triangulation on the sphere, exactly.** The Delaunay triangulation of points on a
+  sphere is their convex hull, so the points' unit directions about the sensor are
+  triangulated by the exact 3-D hull (:func:`scanmesh.convex_hull_3d`): no azimuth seam
+  to stitch (no crack, no doubled band) and no pole to special-case. Points sharing one
+  direction (a ray hitting twice: the first surface hides the rest) are represented by
+  the one nearest to the sensor; directions so close that rounding leaves them inside
+  the hull are hidden likewise. Both are counted (``metadata["hidden"]``).
+- **Organized input** (a scanner's row/column grid: E57 ``rowIndex`` / ``columnIndex``)
+  goes through its grid instead (``use_grid``), its columns joined across the seam when
+  they span the full turn (:func:`_wrapped_faces`).
+- **Lift and carve.** The faces join the points themselves; what the triangulation adds
+  that is not surface is carved, as the planar range path does, with the rules stated on
+  the sphere:
+
+  - ``long_edge`` — an edge longer *on the sphere* than ``max_edge_factor`` times the
+    sampling step in its own direction bridges missing samples (dropouts, the blind cone
+    below a tripod, the sky). Sampling from inside is anisotropic (a line scanner's lines
+    may lie 20 times farther apart than its points along them), so the step is measured
+    in two directions at each point (:func:`_steps`): the shortest edge out of it, and
+    the shortest edge across that one (more than 60 degrees from it). Seen from either
+    end, an edge may go up to ``max_edge_factor`` line steps across the lines, and along
+    them up to that many point steps, growing to line steps as the edge crosses to the
+    next line (a diagonal between two lines may slide along them; an edge along a line
+    skips a point at two steps).
+  - ``depth_jump`` — a face whose corners' ranges spread more than a surface inclined
+    ``max_view_angle_deg`` to the ray would give over its longest edge (the tangent of the
+    angle times its nearest range times that edge's angle) spans an occlusion edge — plus
+    :data:`DEPTH_NOISE_SIGMAS` times the scan's range noise, estimated from the points
+    (the robust spread of each point's range against its neighbours' along the dense
+    sampling direction): the planar path's face-normal test would carve a noisy grazing
+    wall as well.
+  - ``back_facing`` (grid connectivity only) — a grid face clockwise seen from the
+    sensor: folded over by a depth jump.
+
+Vertices of the result are the scan's points, in order; faces are counter-clockwise
+seen from the sensor. ``metadata["unreferenced_vertices"]`` counts every point no face
+uses: hidden points, points at the sensor, and points whose every face was carved.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..errors import DegenerateInputError
+from ..geometry import Mesh, PointCloud, as_points, check_finite, index_dtype
+from .range_scan import MAX_VIEW_ANGLE_DEG, _positive
+
+MAX_EDGE_FACTOR = 2.5
+"""Default ``max_edge_factor``: the planar range path's, measured here in steps on the sphere."""
+
+ACROSS_COS = 0.5
+"""An edge more than 60 degrees from a point's shortest edge measures the step across it."""
+
+DEPTH_NOISE_SIGMAS = 6.0
+"""A face is a depth jump when its ranges spread more than a surface at ``max_view_angle_deg``
+would give plus this many times the range noise: sensors measure range with noise of the
+order of their angular step times the range (5 mm at 0.1 degrees and 3 m), which alone
+would tip a grazing face past any angle."""
+
+
+def sensor_position(cloud: PointCloud, sensor=None) -> np.ndarray:
+    """The sensor's ``(3,)`` position: ``sensor`` when given, else the translation of the cloud's ``viewpoint``."""
+    if sensor is not None:
+        s = np.asarray(sensor, dtype=np.float64)
+        if s.shape != (3,) or not np.isfinite(s).all():
+            raise ValueError(f"sensor must be 3 finite coordinates, got {sensor!r}")
+        return s
+    if cloud.viewpoint is None or cloud.is_orthographic:
+        raise DegenerateInputError("reconstruct_spherical: the sensor position is unknown (no viewpoint)",
+                                   hint="pass sensor=(x, y, z) (CLI: --sensor X,Y,Z)")
+    return np.asarray(cloud.viewpoint[:3, 3], dtype=np.float64)
+
+
+def reconstruct_spherical(
+    cloud,
+    *,
+    sensor=None,
+    max_edge_factor: float = MAX_EDGE_FACTOR,
+    max_view_angle_deg: float = MAX_VIEW_ANGLE_DEG,
+    use_grid: bool = True,
+    quiet: bool = False,
+) -> Mesh:
+    """Mesh of one scan taken from inside a scene (see the module doc).
+
+    Parameters
+    ----------
+    cloud : PointCloud (its ``viewpoint`` gives the sensor position unless ``sensor``
+        does; its ``grid`` is used when present) or an ``(n, 3)`` array with ``sensor``.
+    sensor : optional ``(3,)`` sensor position, in the points' frame.
+    max_edge_factor : an edge longer on the sphere than this many sampling steps in its
+        direction is a bridge. Default :data:`MAX_EDGE_FACTOR`.
+    max_view_angle_deg : a face steeper than this to its ray by more than the range noise
+        explains is a depth jump; in ``(0, 90)``. Default: the planar range path's (80).
+    use_grid : use the grid's connectivity when the cloud is organized.
+    quiet : no progress line.
+
+    Returns
+    -------
+    Mesh with the scan's points as vertices (same order, with their normals, colours,
+    attributes), faces ``(m, 3)`` counter-clockwise seen from the sensor. ``metadata``:
+    ``connectivity`` ("grid" or "sphere"), ``sensor`` (3 floats), ``faces_before``,
+    ``faces_after``, ``carved`` (faces per reason, each counted once in the order
+    back_facing, long_edge, depth_jump), ``range_noise`` (the estimate, in the points'
+    units), ``hidden`` (points represented by another on
+    their ray), ``at_sensor``, ``unreferenced_vertices``, ``median_steps`` (the median
+    short and long sampling steps, radians), ``wrapped`` (grid columns joined across the
+    seam) and the two thresholds.
+    """
+    from ..progress import Progress
+
+    max_edge_factor = _positive(max_edge_factor, "max_edge_factor")
+    max_view_angle_deg = _positive(max_view_angle_deg, "max_view_angle_deg")
+    if max_view_angle_deg >= 90.0:
+        raise ValueError(f"max_view_angle_deg must be in (0, 90), got {max_view_angle_deg}")
+    if not isinstance(cloud, PointCloud):
+        cloud = PointCloud(as_points(cloud))
+    points = cloud.points
+    check_finite(points, "reconstruct_spherical")
+    origin = sensor_position(cloud, sensor)
+    n = len(points)
+    local = points - origin
+    distance = np.linalg.norm(local, axis=1)
+    seen = distance > 0
+    with np.errstate(invalid="ignore", divide="ignore"):
+        directions = local / distance[:, None]
+    grid = cloud.grid if use_grid and cloud.grid is not None else None
+    wrapped = False
+    with Progress("360-degree scan: triangulating", quiet=quiet):
+        if grid is None:
+            faces, hidden = _sphere_faces(directions, distance, seen)
+        else:
+            faces, wrapped = _wrapped_faces(grid, directions)
+            faces = faces[seen[faces].all(axis=1)]
+            hidden = 0
+    with Progress("360-degree scan: carving", quiet=quiet):
+        reasons = {}
+        if grid is not None:
+            faces, reasons["back_facing"] = _orient_to_sensor(local, faces)
+        reasons["long_edge"], reasons["depth_jump"], short, long_, noise = _carve(
+            directions, distance, faces, n, max_edge_factor, max_view_angle_deg)
+    carved, drop = {}, np.zeros(len(faces), bool)
+    for name, mask in reasons.items():
+        carved[name] = int(np.count_nonzero(mask & ~drop))
+        drop |= mask
+    kept = faces[~drop].astype(index_dtype(n))
+    used = np.zeros(n, bool)
+    used[kept.ravel()] = True
+    finite = np.isfinite(short) & np.isfinite(long_)
+    metadata = {
+        "connectivity": "sphere" if grid is None else "grid",
+        "sensor": [float(x) for x in origin],
+        "faces_before": len(faces),
+        "faces_after": len(kept),
+        "carved": carved,
+        "hidden": int(hidden),
+        "at_sensor": int(n - np.count_nonzero(seen)),
+        "unreferenced_vertices": int(n - np.count_nonzero(used)),
+        "median_steps": [float(np.median(short[finite])), float(np.median(long_[finite]))] if finite.any() else [float("nan")] * 2,
+        "range_noise": noise,
+        "wrapped": wrapped,
+        "max_edge_factor": max_edge_factor,
+        "max_view_angle_deg": max_view_angle_deg,
+    }
+    return Mesh(points, kept, normals=cloud.normals, colors=cloud.colors, attributes=cloud.attributes, metadata=metadata)
+
+
+def _sphere_faces(directions: np.ndarray, distance: np.ndarray, seen: np.ndarray) -> tuple[np.ndarray, int]:
+    """Delaunay faces on the sphere (the exact hull of the distinct directions), ``(m, 3)``
+    int64 indices of the points, counter-clockwise seen from the sensor; and how many seen
+    points no face can use (a nearer point on their ray, or rounded inside the hull)."""
+    from ..distinct import first_occurrences
+    from ..hull import convex_hull_3d
+
+    index = np.flatnonzero(seen)
+    # nearest first, so that of the points on one ray the first occurrence is the first surface
+    index = index[np.argsort(distance[index], kind="stable")]
+    first, _ = first_occurrences(directions[index])
+    keep = index[first]
+    if len(keep) < 4:
+        raise DegenerateInputError(f"reconstruct_spherical: {len(keep)} distinct directions from the sensor; a triangulation needs 4")
+    faces = keep[convex_hull_3d(directions[keep])]
+    used = np.zeros(len(directions), bool)
+    used[faces.ravel()] = True
+    # the hull is counter-clockwise seen from outside the sphere: reversed, seen from its centre
+    return np.ascontiguousarray(faces[:, [0, 2, 1]]), int(np.count_nonzero(seen) - np.count_nonzero(used))
+
+
+def _wrapped_faces(grid: np.ndarray, directions: np.ndarray) -> tuple[np.ndarray, bool]:
+    """The grid's faces, ``(m, 3)`` int64, joined across the seam when the columns go once
+    around the sensor: the last column's directions lie within one and a half column steps
+    of the first's (then the last column is joined to the first), or within a quarter of a
+    step (the last column repeats the first, as scanners recording 0 and 360 degrees do:
+    the first takes its place, and its points stay unreferenced)."""
+    from ..organized import grid_triangles
+
+    seam, step = _seam_gap(grid, directions)
+    if not seam < 1.5 * step:
+        return np.asarray(grid_triangles(grid), dtype=np.int64), False
+    g = np.hstack([grid if seam > 0.25 * step else grid[:, :-1], grid[:, :1]])
+    return np.asarray(grid_triangles(g), dtype=np.int64), True
+
+
+def _seam_gap(grid: np.ndarray, directions: np.ndarray) -> tuple[float, float]:
+    """The median angle (radians) between the last and the first column's directions, row
+    by row, and the median angle between neighbouring columns; NaN when unknown."""
+    if grid.shape[1] < 8:
+        return float("nan"), float("nan")
+
+    def median_angle(a, b):
+        both = (a >= 0) & (b >= 0)
+        return float(np.median(_angles(directions, a[both], b[both]))) if both.any() else float("nan")
+
+    return median_angle(grid[:, -1], grid[:, 0]), median_angle(grid[:, :-1], grid[:, 1:])
+
+
+def _orient_to_sensor(local: np.ndarray, faces: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Grid faces turned counter-clockwise seen from the sensor (by majority, exactly), and the
+    mask of those that disagree or are edge-on: folded over by a depth jump."""
+    from ..predicates import orient3d
+
+    if len(faces) == 0:
+        return faces, np.zeros(0, bool)
+    sign = orient3d(local[faces[:, 0]], local[faces[:, 1]], local[faces[:, 2]], np.zeros((len(faces), 3)))
+    if np.count_nonzero(sign > 0) > np.count_nonzero(sign < 0):
+        faces = faces[:, [0, 2, 1]]
+        sign = -sign
+    return faces, ~(sign < 0)
+
+
+def _angles(directions: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """The angles (radians) between ``directions[a]`` and ``directions[b]``, accurate for small ones."""
+    p, q = directions[a], directions[b]
+    return 2.0 * np.arcsin(np.clip(0.5 * np.linalg.norm(p - q, axis=1), 0.0, 1.0))
+
+
+def _carve(directions, distance, faces, n, max_edge_factor: float, max_view_angle_deg: float):
+    """``(long_edge, depth_jump, short, long, noise)``: the two carving masks of ``faces``
+    (see the module doc), each point's short and long sampling step (radians, NaN for
+    points in no face) and the range noise (the robust spread of the range second
+    differences, in the points' units)."""
+    from . import spherical_kernels as kernels
+
+    faces = np.ascontiguousarray(faces, dtype=np.int64)
+    d = np.ascontiguousarray(np.nan_to_num(directions))
+    indptr, indices = kernels.adjacency(faces, n)
+    short, long_, residual = np.empty(n), np.empty(n), np.empty(n)
+    axis = np.empty((n, 3))
+    kernels.steps(d, distance, indptr, indices, ACROSS_COS, short, long_, axis, residual)
+    finite = residual[np.isfinite(residual)]
+    # a second difference of equal steps has 1.5 times the variance of one range: MAD -> sigma
+    noise = float(1.4826 * np.median(np.abs(finite)) / np.sqrt(1.5)) if finite.size else 0.0
+    long_edge, depth_jump = np.empty(len(faces), np.bool_), np.empty(len(faces), np.bool_)
+    kernels.carve(d, distance, faces, short, long_, axis, max_edge_factor, float(np.tan(np.radians(max_view_angle_deg))),
+                  DEPTH_NOISE_SIGMAS * noise, long_edge, depth_jump)
+    return long_edge, depth_jump, short, long_, noise
+
+
+HALF_ANGLE_DEG = 80.0
+"""``auto``'s span test: points farther than this off their mean direction from the sensor do
+not fit one central projection (the planar range path's limit)."""
+
+HIDDEN_SHARE = 0.2
+"""``auto``'s ray test: a range image of its sensor has at most this share of points whose
+nearest neighbour in direction lies more than :data:`HIDDEN_DEPTH` farther or nearer along
+the ray. Points all around an object seen from outside have its back behind its front: about
+half of them do."""
+
+HIDDEN_DEPTH = 0.1
+"""Relative range difference at which the nearest point in direction is on another surface."""
+
+SAMPLE = 20_000
+"""Points ``auto``'s tests look at (a fixed stride through the cloud)."""
+
+
+def surrounds_sensor(cloud: PointCloud) -> bool:
+    """``auto``'s test for a scan taken from inside a scene: the cloud has a sensor (a
+    ``viewpoint`` that is no orthographic camera's), its points span more than
+    :data:`HALF_ANGLE_DEG` off their mean direction from it, and (unorganized clouds) at
+    most :data:`HIDDEN_SHARE` of them have their nearest neighbour in direction on another
+    surface along the ray. A PCD file's default identity ``VIEWPOINT`` passes only when the
+    points around the origin pass both tests."""
+    from scipy.spatial import cKDTree
+
+    if cloud.viewpoint is None or cloud.is_orthographic or len(cloud.points) < 4:
+        return False
+    stride = max(1, len(cloud.points) // SAMPLE)
+    local = cloud.points[::stride] - cloud.viewpoint[:3, 3]
+    distance = np.linalg.norm(local, axis=1)
+    local, distance = local[distance > 0], distance[distance > 0]
+    if len(local) < 4:
+        return False
+    directions = local / distance[:, None]
+    mean = directions.mean(axis=0)
+    norm = float(np.linalg.norm(mean))
+    if norm > 0 and (directions @ mean / norm).min() >= np.cos(np.radians(HALF_ANGLE_DEG)):
+        return False
+    if cloud.grid is not None:
+        return True
+    _, nearest = cKDTree(directions).query(directions, k=2)
+    near, far = np.minimum(distance, distance[nearest[:, 1]]), np.maximum(distance, distance[nearest[:, 1]])
+    return float(np.mean(far - near > HIDDEN_DEPTH * near)) <= HIDDEN_SHARE
