@@ -22,7 +22,10 @@ def add_arguments(parser) -> None:
     parser.add_argument("inputs", nargs="+", metavar="IN", help="scans or point clouds to read (several are merged; an E57 file gives all its scans)")
     parser.add_argument("-o", "--output", required=True, help="mesh file to write (.ply .obj .off .stl)")
     parser.add_argument("--conf", metavar="FILE", help="Stanford .conf with the pose of each input (by file name)")
-    parser.add_argument("--method", choices=("auto", "range", "surface"), default="auto", help="default auto: range for one organized scan, else surface")
+    parser.add_argument("--method", choices=("auto", "range", "spherical", "surface"), default="auto",
+                        help="default auto: spherical for one scan taken from inside a scene (360 degrees around its sensor), "
+                             "range for one organized scan, else surface")
+    parser.add_argument("--sensor", metavar="X,Y,Z", help="the sensor's position, for --method spherical (default: the scan's viewpoint)")
     parser.add_argument("--smooth", metavar="METHOD:N", help="smooth the result, e.g. taubin:10 (methods: taubin, laplacian, cotangent)")
     add_read_options(parser)
 
@@ -43,12 +46,28 @@ def parse_smooth(text: str) -> tuple[str, int]:
     return match[1], int(match[2] or 10)
 
 
+def parse_sensor(text: str):
+    """``"1,2,1.5"`` -> ``(1.0, 2.0, 1.5)``; one error line for anything else."""
+    import math
+
+    from ..errors import ScanmeshError
+
+    parts = text.split(",")
+    try:
+        values = tuple(float(p) for p in parts)
+    except ValueError:
+        values = ()
+    if len(values) != 3 or not all(math.isfinite(v) for v in values):
+        raise ScanmeshError(f"--sensor {text!r} is not X,Y,Z", hint="give three finite numbers, e.g. --sensor 1.0,2.5,1.6")
+    return values
+
+
 def run(args) -> int:
     import time
 
     import numpy as np
 
-    from ..errors import DegenerateInputError
+    from ..errors import DegenerateInputError, ScanmeshError
     from ..geometry import Mesh
     from ..io import write
     from ..io.registry import check_mesh_output
@@ -58,6 +77,9 @@ def run(args) -> int:
     check_output(args.output, args.inputs)
     check_mesh_output(args.output)  # a wrong format fails now, not after the work
     smoothing = parse_smooth(args.smooth) if args.smooth else None
+    sensor = parse_sensor(args.sensor) if args.sensor is not None else None
+    if sensor is not None and (args.method not in ("auto", "spherical") or len(args.inputs) > 1):
+        raise ScanmeshError("--sensor is for one scan and --method spherical", hint="drop --sensor, or reconstruct one scan")
     # E57 scans come in the file's common frame, unless --conf poses them from their scanners' frames
     scans = read_scan_inputs(args, args.inputs, apply_pose=args.conf is None)
     labels = [label for label, _ in scans]
@@ -86,7 +108,10 @@ def run(args) -> int:
     method = args.method
     if method == "auto" and len(clouds) > 1:
         method = "surface"
-    mesh = reconstruct(cloud, method=method, quiet=args.quiet)
+    options = {}
+    if sensor is not None:
+        method, options["sensor"] = "spherical", sensor
+    mesh = reconstruct(cloud, method=method, quiet=args.quiet, **options)
     if not len(mesh.faces):
         raise DegenerateInputError(
             f"no faces could be made from {len(cloud.points):,} points (they lie on a line or a point?)",

@@ -59,6 +59,10 @@ MAX_EDGE_FACTOR = 2.5
 ACROSS_COS = 0.5
 """An edge more than 60 degrees from a point's shortest edge measures the step across it."""
 
+SAME_RAY = 1e-6
+"""Directions closer than this many median sampling steps are one ray (they differ by the
+rounding of the points' coordinates; scanners step by 1e-5 radians or more)."""
+
 DEPTH_NOISE_SIGMAS = 6.0
 """A face is a depth jump when its ranges spread more than a surface at ``max_view_angle_deg``
 would give plus this many times the range noise: sensors measure range with noise of the
@@ -187,10 +191,38 @@ def _sphere_faces(directions: np.ndarray, distance: np.ndarray, seen: np.ndarray
     if len(keep) < 4:
         raise DegenerateInputError(f"reconstruct_spherical: {len(keep)} distinct directions from the sensor; a triangulation needs 4")
     faces = keep[convex_hull_3d(directions[keep])]
+    faces = _nearest_on_ray(faces, directions, distance, seen)
     used = np.zeros(len(directions), bool)
     used[faces.ravel()] = True
     # the hull is counter-clockwise seen from outside the sphere: reversed, seen from its centre
     return np.ascontiguousarray(faces[:, [0, 2, 1]]), int(np.count_nonzero(seen) - np.count_nonzero(used))
+
+
+def _nearest_on_ray(faces: np.ndarray, directions: np.ndarray, distance: np.ndarray, seen: np.ndarray) -> np.ndarray:
+    """``faces`` with each vertex replaced by the nearest point on its ray: a seen point no
+    face uses whose direction lies within :data:`SAME_RAY` median steps of a vertex's is on
+    that vertex's ray (its direction differs by rounding only), and the nearer of them is
+    the surface the ray met first."""
+    from scipy.spatial import cKDTree
+
+    vertices = np.unique(faces)
+    spare = np.setdiff1d(np.flatnonzero(seen), vertices, assume_unique=True)
+    if not len(spare):
+        return faces
+    step = float(np.median(_angles(directions, faces[:, 0], faces[:, 1])))
+    dist, slot = cKDTree(directions[vertices]).query(directions[spare], distance_upper_bound=SAME_RAY * step)
+    on_ray = np.isfinite(dist)
+    spare, owner = spare[on_ray], vertices[slot[on_ray]]
+    nearer = distance[spare] < distance[owner]
+    if not nearer.any():
+        return faces
+    spare, owner = spare[nearer], owner[nearer]
+    order = np.lexsort((distance[spare], owner))  # per owner, its nearest spare first
+    spare, owner = spare[order], owner[order]
+    first = np.r_[True, owner[1:] != owner[:-1]]
+    replace = np.arange(len(directions))
+    replace[owner[first]] = spare[first]
+    return replace[faces]
 
 
 def _wrapped_faces(grid: np.ndarray, directions: np.ndarray) -> tuple[np.ndarray, bool]:

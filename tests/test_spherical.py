@@ -1,0 +1,197 @@
+"""The 360-degree range path (``reconstruct(method="spherical")``): a box room scanned from
+inside (exact truth: ray-box intersections), unorganized and through its grid, isotropic
+and anisotropic, with range noise; the seam; auto's choice; hidden points; bad input;
+the CLI; the shared E57 pump scan both ways."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import scanmesh
+from scanmesh.errors import DegenerateInputError
+from scanmesh.reconstruction.spherical import surrounds_sensor
+from tests.conftest import SHARED_DATA
+
+ROOM = (np.array([-2.0, -1.5, 0.0]), np.array([4.0, 2.5, 3.0]))
+CRATE = (np.array([2.0, -0.5, 0.0]), np.array([2.8, 0.5, 0.8]))  # an occluder on the floor
+SENSOR = np.array([1.0, 1.2, 1.5])
+
+
+def _box_exit(origin, directions, lo, hi):
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t = np.maximum((lo - origin) / directions, (hi - origin) / directions)
+    return np.nanmin(t, axis=1)
+
+
+def _box_entry(origin, directions, lo, hi):
+    with np.errstate(divide="ignore", invalid="ignore"):
+        a, b = (lo - origin) / directions, (hi - origin) / directions
+    near, far = np.nanmax(np.minimum(a, b), axis=1), np.nanmin(np.maximum(a, b), axis=1)
+    return np.where((near <= far) & (near > 0), near, np.inf)
+
+
+def room_scan(*, az_step=0.5, el_step=0.5, noise=0.002, organized=False, seed=0):
+    """A spherical scanner at SENSOR in the box room with the crate: rows = elevation
+    -60..+80 degrees (a blind cone below, an open cone above), columns = azimuth over the full turn."""
+    az = np.radians(np.arange(-180.0, 180.0, az_step))
+    el = np.radians(np.arange(-60.0, 80.0 + el_step / 2, el_step))
+    A, E = np.meshgrid(az, el)
+    d = np.stack([np.cos(E) * np.cos(A), np.cos(E) * np.sin(A), np.sin(E)], axis=-1).reshape(-1, 3)
+    t = np.minimum(_box_exit(SENSOR, d, *ROOM), _box_entry(SENSOR, d, *CRATE))
+    rng = np.random.default_rng(seed)
+    points = SENSOR + d * (t + rng.normal(0.0, noise, len(t)))[:, None]
+    viewpoint = np.eye(4)
+    viewpoint[:3, 3] = SENSOR
+    if organized:
+        return scanmesh.PointCloud(points, grid=np.arange(len(points), dtype=np.int32).reshape(A.shape), viewpoint=viewpoint)
+    return scanmesh.PointCloud(points[rng.permutation(len(points))], viewpoint=viewpoint)
+
+
+def distance_to_room(points):
+    """Exact distance to the room's walls or the crate's faces (whichever is nearer)."""
+    inside = np.clip(points, *ROOM)
+    to_walls = np.min(np.abs(np.concatenate([inside - ROOM[0], ROOM[1] - inside], axis=1)), axis=1)
+    outside = np.linalg.norm(points - np.clip(points, *CRATE), axis=1)
+    in_crate = np.all((points >= CRATE[0]) & (points <= CRATE[1]), axis=1)
+    crate_faces = np.min(np.abs(np.concatenate([points - CRATE[0], CRATE[1] - points], axis=1)), axis=1)
+    return np.minimum(to_walls, np.where(in_crate, crate_faces, outside))
+
+
+def seam_boundary_edges(mesh) -> int:
+    """Boundary edges crossing the azimuth seam (+-180 degrees about the sensor), beyond the
+    one crossing of each loop that goes round the sensor (the blind cone's, the zenith's)."""
+    from scanmesh.mesh_topology import boundary_loops
+
+    az = np.degrees(np.arctan2(*(mesh.vertices - SENSOR)[:, [1, 0]].T))
+    crossing = 0
+    for loop in boundary_loops(mesh.faces):
+        step = az[np.roll(loop, -1)] - az[loop]
+        winding = round(float(np.sum((step + 180.0) % 360.0 - 180.0)) / 360.0)
+        crossing += int(np.count_nonzero(np.abs(step) > 180.0)) - abs(winding)
+    return crossing
+
+
+@pytest.mark.parametrize("organized", [False, True], ids=["unorganized", "grid"])
+@pytest.mark.parametrize("steps", [(0.5, 0.5), (2.0, 0.2)], ids=["1:1", "1:10"])
+def test_room_from_inside(organized, steps):
+    cloud = room_scan(az_step=steps[0], el_step=steps[1], organized=organized)
+    mesh = scanmesh.reconstruct(cloud, quiet=True)  # auto
+    assert mesh.metadata["method"] == "spherical"
+    assert mesh.metadata["connectivity"] == ("grid" if organized else "sphere")
+    q = scanmesh.quality(mesh)
+    assert q.nonmanifold_edges == 0
+    assert seam_boundary_edges(mesh) == 0
+    # the open loops: the blind cone below the sensor, the crate's shadow on the floor and
+    # wall, the open cone above; no pinholes in the walls
+    assert q.boundary_loops <= 12
+    assert mesh.metadata["unreferenced_vertices"] <= 0.001 * len(cloud.points)
+    tri = mesh.vertices[mesh.faces]
+    centroid = tri.mean(axis=1)
+    off = distance_to_room(centroid) > 0.02 * np.linalg.norm(centroid - SENSOR, axis=1)
+    assert off.mean() < 0.005
+    if organized:
+        assert mesh.metadata["wrapped"]
+
+
+def test_noise_estimate_and_noisy_grazing_walls():
+    """Range noise of the order of the step times the range (5 mm at 0.2 degrees, 1.5-4 m)
+    would tip grazing faces past 80 degrees; the depth-jump rule knows the noise."""
+    cloud = room_scan(az_step=1.0, el_step=0.2, noise=0.005)
+    mesh = scanmesh.reconstruct(cloud, method="spherical", quiet=True)
+    assert mesh.metadata["range_noise"] == pytest.approx(0.005, rel=0.1)
+    assert mesh.metadata["unreferenced_vertices"] <= 0.001 * len(cloud.points)
+    assert scanmesh.quality(mesh).boundary_loops <= 12
+
+
+def test_the_crate_is_cut_from_the_wall_behind_it():
+    """The occlusion edges: no face joins the crate's top to the floor or wall behind it."""
+    cloud = room_scan(az_step=0.5, el_step=0.5, noise=0.0)
+    mesh = scanmesh.reconstruct(cloud, method="spherical", quiet=True)
+    assert mesh.metadata["carved"]["depth_jump"] > 0
+    r = np.linalg.norm(mesh.vertices - SENSOR, axis=1)[mesh.faces]
+    assert (np.ptp(r, axis=1) / r.min(axis=1)).max() < 0.1
+
+
+def test_points_on_one_ray_keep_the_first_surface():
+    cloud = room_scan(az_step=2.0, el_step=2.0, noise=0.0)
+    behind = SENSOR + 1.5 * (cloud.points[:5] - SENSOR)  # the same directions, farther
+    doubled = cloud.with_(points=np.concatenate([cloud.points, behind]))
+    mesh = scanmesh.reconstruct(doubled, method="spherical", quiet=True)
+    assert mesh.metadata["hidden"] == 5
+    used = np.zeros(len(doubled.points), bool)
+    used[mesh.faces.ravel()] = True
+    assert not used[-5:].any() and used[:5].all()
+
+
+def test_auto_leaves_other_clouds_to_their_paths():
+    # a closed object seen from just outside: spans more than 80 degrees, but its back hides behind its front
+    from scanmesh.synthetic import Sphere
+
+    rng = np.random.default_rng(1)
+    u = rng.normal(size=(20_000, 3))
+    u /= np.linalg.norm(u, axis=1, keepdims=True)
+    viewpoint = np.eye(4)
+    viewpoint[:3, 3] = [0.0, 0.0, 1.05]
+    assert not surrounds_sensor(scanmesh.PointCloud(u, viewpoint=viewpoint))
+    assert scanmesh.reconstruct(scanmesh.PointCloud(u, viewpoint=viewpoint), quiet=True).metadata["method"] == "surface"
+    # a narrow-field scan (a depth camera) stays on the planar range path
+    scan = scanmesh.synthetic.scan(Sphere(), scanmesh.synthetic.look_at([0, 0, 3.0], [0, 0, 0]),
+                                   scanmesh.synthetic.PinholeCamera(64, 48, 60.0))
+    assert not surrounds_sensor(scan.cloud)
+    assert scanmesh.reconstruct(scan.cloud, quiet=True).metadata["method"] == "range"
+    # no viewpoint, no spherical path
+    assert not surrounds_sensor(scanmesh.PointCloud(room_scan(az_step=4, el_step=4).points))
+
+
+def test_bad_input():
+    cloud = room_scan(az_step=4, el_step=4)
+    with pytest.raises(DegenerateInputError, match="sensor position is unknown"):
+        scanmesh.reconstruct(scanmesh.PointCloud(cloud.points), method="spherical")
+    with pytest.raises(ValueError, match="sensor must be 3"):
+        scanmesh.reconstruct(cloud, method="spherical", sensor=(1.0, 2.0))
+    with pytest.raises(ValueError, match="max_view_angle_deg"):
+        scanmesh.reconstruct(cloud, method="spherical", max_view_angle_deg=90)
+    with pytest.raises(DegenerateInputError, match="4"):
+        scanmesh.reconstruct(scanmesh.PointCloud(np.eye(3)), method="spherical", sensor=(0.0, 0.0, 0.0))
+    # a sensor given by hand equals the viewpoint's
+    by_hand = scanmesh.reconstruct(scanmesh.PointCloud(cloud.points), method="spherical", sensor=SENSOR, quiet=True)
+    np.testing.assert_array_equal(by_hand.faces, scanmesh.reconstruct(cloud, method="spherical", quiet=True).faces)
+
+
+def test_cli_sensor_and_method(tmp_path, capsys):
+    from scanmesh.cli.main import main
+
+    cloud = room_scan(az_step=2.0, el_step=2.0)
+    scanmesh.write(tmp_path / "room.ply", cloud.points)  # PLY: no viewpoint
+    out = tmp_path / "mesh.ply"
+    assert main(["reconstruct", str(tmp_path / "room.ply"), "-o", str(out), "--sensor", ",".join(map(str, SENSOR))]) == 0
+    assert "(spherical)" in capsys.readouterr().out
+    for bad in ("1,2", "1,2,nan", "a,b,c"):
+        assert main(["reconstruct", str(tmp_path / "room.ply"), "-o", str(out), "--sensor", bad]) == 1
+        assert capsys.readouterr().err.strip().count("\n") == 0
+    assert main(["reconstruct", str(tmp_path / "room.ply"), "-o", str(out), "--method", "spherical"]) == 1
+    assert "--sensor" in capsys.readouterr().err
+
+
+PUMP = SHARED_DATA / "e57_pump" / "pumpAVisualReferenceImage.e57"
+
+
+@pytest.mark.skipif(not PUMP.exists(), reason=f"shared data absent: {PUMP}")
+def test_pump_through_its_grid_and_unorganized_agree():
+    """Issue 19's goal on the shared E57 scan: each mesh covers 98% of the other within one spacing."""
+    pytest.importorskip("pye57", reason="E57 needs pye57")
+    from scipy.spatial import cKDTree
+
+    from scanmesh.metrics.distance import point_to_mesh_distance
+
+    cloud = scanmesh.read(PUMP)
+    grid = scanmesh.reconstruct(cloud, method="spherical", quiet=True)
+    loose = scanmesh.reconstruct(cloud.with_(grid=None), method="spherical", quiet=True)
+    assert grid.metadata["connectivity"] == "grid" and loose.metadata["connectivity"] == "sphere"
+    spacing = float(np.median(cKDTree(cloud.points).query(cloud.points, k=2)[0][:, 1]))
+    for a, b in ((grid, loose), (loose, grid)):
+        assert scanmesh.quality(a).nonmanifold_edges == 0
+        distance = point_to_mesh_distance(a.vertices[a.faces].mean(axis=1), b)[0]
+        assert np.mean(distance <= spacing) >= 0.98
+        assert a.metadata["unreferenced_vertices"] <= 0.01 * len(cloud.points)
