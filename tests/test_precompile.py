@@ -46,6 +46,7 @@ def precompiled(tmp_path_factory):
         ["reconstruct", "{d}/kinect_pairwise/capture0001.pcd", "-o", "{t}/room.ply"],
         ["reconstruct", "{d}/bunny/scans/bun000.ply", "-o", "{t}/bun000.ply"],
         ["reconstruct", "{d}/e57_pump/pumpAVisualReferenceImage.e57", "-o", "{t}/pump.ply"],
+        ["reconstruct", "{d}/e57_pump/pumpAVisualReferenceImage.e57", "--method", "spherical", "-o", "{t}/pump_sphere.ply"],
         ["view", "{d}/bunny/reconstruction/bun_zipper.ply", "-o", "{t}/bunny.html", "--no-open"],
         ["align", "{d}/bunny/scans/bun000.ply", "{d}/bunny/scans/bun045.ply", "-o", "{t}/poses.conf"],
         ["triangulate", "{d}/lidar_terrain/samp11-utm-ground.pcd", "-o", "{t}/terrain.ply"],

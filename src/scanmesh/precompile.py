@@ -43,6 +43,8 @@ JOBS: dict[str, list[str]] = {
         "reconstruct {d}/blob_000.ply -o {d}/out/range.ply",
         "reconstruct {d}/sphere_000.ply -o {d}/out/pinhole.ply",
         "reconstruct {d}/sphere.pcd -o {d}/out/organized.ply",
+        "reconstruct {d}/room.pcd -o {d}/out/room.ply",
+        "reconstruct {d}/room_grid.pcd -o {d}/out/room_grid.ply",
         "render {d}/out/range.ply -o {d}/out/range.png --width 64 --height 48",
         "render {d}/blob_000.ply -o {d}/out/cloud.png --width 64 --height 48 --ortho --flat",
         "render {d}/blob_truth.ply -o {d}/out/edges.png --width 64 --height 48 --edges --up z",
@@ -108,8 +110,29 @@ def _prepare(folder: Path) -> None:
     ):
         _call(main, argv)
     (folder / "points.csv").write_bytes((folder / "points.xyz").read_bytes().replace(b" ", b","))
+    _room(folder)
     _write_extras(folder)
     (folder / "out").mkdir()
+
+
+def _room(folder: Path) -> None:
+    """A box room scanned from inside by a spherical scanner (5-degree steps), as a PCD with
+    its VIEWPOINT: unorganized (``room.pcd``) and organized (``room_grid.pcd``)."""
+    import numpy as np
+
+    from .geometry import PointCloud
+    from .io import write
+
+    az, el = np.meshgrid(np.radians(np.arange(-180.0, 180.0, 5.0)), np.radians(np.arange(-60.0, 81.0, 5.0)))
+    d = np.stack([np.cos(el) * np.cos(az), np.cos(el) * np.sin(az), np.sin(el)], axis=-1).reshape(-1, 3)
+    sensor = np.array([0.5, 0.3, 1.5])
+    with np.errstate(divide="ignore"):
+        t = np.maximum((np.array([-2.0, -1.5, 0.0]) - sensor) / d, (np.array([3.0, 2.0, 3.0]) - sensor) / d).min(axis=1)
+    viewpoint = np.eye(4)
+    viewpoint[:3, 3] = sensor
+    points = sensor + d * t[:, None]
+    write(folder / "room_grid.pcd", PointCloud(points, grid=np.arange(len(points), dtype=np.int32).reshape(az.shape), viewpoint=viewpoint))
+    write(folder / "room.pcd", PointCloud(points[::-1], viewpoint=viewpoint))
 
 
 def _write_extras(folder: Path) -> None:
