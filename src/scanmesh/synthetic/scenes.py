@@ -90,9 +90,10 @@ class Scene:
         for s in range(0, len(o), _CHUNK):
             cut = slice(s, s + _CHUNK)
             for k, (lo, hi) in enumerate(self.boxes):
-                _closer(t[cut], part[cut], *_box_hit(lo, hi, o[cut], d[cut]), 6 * k)
+                t_box, face = _box_hit(lo, hi, o[cut], d[cut])
+                _keep_nearer(t[cut], part[cut], t_box, 6 * k + face)
             for k, tube in enumerate(self.tubes):
-                _closer(t[cut], part[cut], _tube_hit(tube, o[cut], d[cut]), 0, 6 * len(self.boxes) + k)
+                _keep_nearer(t[cut], part[cut], _tube_hit(tube, o[cut], d[cut]), 6 * len(self.boxes) + k)
         return t, part
 
     def distance(self, points) -> np.ndarray:
@@ -100,19 +101,20 @@ class Scene:
         p = as_points(points)
         best = np.full(len(p), np.inf)
         for s in range(0, len(p), _CHUNK):
-            q = p[s:s + _CHUNK]
+            q, out = p[s:s + _CHUNK], best[s:s + _CHUNK]
             for lo, hi in self.boxes:
-                np.minimum(best[s:s + _CHUNK], _box_distance(lo, hi, q), out=best[s:s + _CHUNK])
+                np.minimum(out, _box_distance(lo, hi, q), out=out)
             for tube in self.tubes:
-                np.minimum(best[s:s + _CHUNK], _tube_distance(tube, q), out=best[s:s + _CHUNK])
+                np.minimum(out, _tube_distance(tube, q), out=out)
         return best
 
 
-def _closer(t, part, t_new, local, base) -> None:
-    """Keep, in place, the nearer of the hits ``(t, part)`` and ``(t_new, base + local)``."""
+def _keep_nearer(t, part, t_new, part_new) -> None:
+    """Keep, in place, the nearer of the hits ``(t, part)`` and ``(t_new, part_new)`` (a part
+    per ray or one for all)."""
     better = t_new < t
     t[better] = t_new[better]
-    part[better] = (base + local if np.ndim(local) == 0 else base + local[better])
+    part[better] = np.broadcast_to(part_new, t_new.shape)[better]
 
 
 def _box_hit(lo, hi, o, d) -> tuple[np.ndarray, np.ndarray]:
