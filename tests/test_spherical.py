@@ -195,3 +195,27 @@ def test_pump_through_its_grid_and_unorganized_agree():
         distance = point_to_mesh_distance(a.vertices[a.faces].mean(axis=1), b)[0]
         assert np.mean(distance <= spacing) >= 0.98
         assert a.metadata["unreferenced_vertices"] <= 0.01 * len(cloud.points)
+
+
+def test_cli_several_scans_from_inside_meshed_each_and_merged(tmp_path, capsys):
+    """Two stations in a room, as one E57 site: each scan is meshed on its sphere, overlapping
+    faces go to the nearer station, and the merged mesh covers both stations' views."""
+    pytest.importorskip("pye57", reason="E57 needs pye57")
+    from scanmesh.cli.main import main
+    from scanmesh.synthetic import scenes, sensors, truth
+
+    scene = scenes.room()
+    sensor = sensors.SphericalScanner(az_step_deg=1.0, el_step_deg=1.0)
+    first = scene.sensor_pose
+    second = scenes.sensor_pose(first[:3, 3] + np.array([2.0, 0.8, 0.0]), yaw_deg=30.0)
+    clouds = [sensors.scan_scene(scene, sensor, pose, noise=0.002, seed=k) for k, pose in enumerate((first, second))]
+    scanmesh.write_scans(tmp_path / "site.e57", clouds)
+    assert main(["reconstruct", str(tmp_path / "site.e57"), "-o", str(tmp_path / "site.ply")]) == 0
+    assert "meshed on their sensors' spheres and merged" in capsys.readouterr().out
+    mesh = scanmesh.read(tmp_path / "site.ply")
+    for pose in (first, second):
+        score = truth.ScanTruth(scene, sensor, pose).score(mesh)
+        assert score.coverage >= 0.98 and score.off_truth < 0.005 and score.nonmanifold_edges == 0
+    # the overlap went to one station or the other, not to both: far fewer faces than the two scans'
+    alone = [scanmesh.reconstruct(c, quiet=True) for c in clouds]
+    assert len(mesh.faces) < 0.8 * sum(len(m.faces) for m in alone)

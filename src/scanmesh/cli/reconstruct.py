@@ -46,6 +46,20 @@ def parse_smooth(text: str) -> tuple[str, int]:
     return match[1], int(match[2] or 10)
 
 
+def _posed(cloud, pose):
+    """``cloud`` moved by ``pose (4, 4)``: its points, normals and viewpoint (the identity: as it is)."""
+    import numpy as np
+
+    from ..transforms import apply_transform
+
+    pose = np.asarray(pose, dtype=np.float64)
+    if np.array_equal(pose, np.eye(4)):
+        return cloud
+    normals = None if cloud.normals is None else cloud.normals @ pose[:3, :3].T
+    viewpoint = None if cloud.viewpoint is None else pose @ cloud.viewpoint
+    return cloud.with_(points=apply_transform(cloud.points, pose), normals=normals, viewpoint=viewpoint)
+
+
 def parse_sensor(text: str):
     """``"1,2,1.5"`` -> ``(1.0, 2.0, 1.5)``; one error line for anything else."""
     import math
@@ -72,6 +86,7 @@ def run(args) -> int:
     from ..io import write
     from ..io.registry import check_mesh_output
     from ..reconstruction import reconstruct
+    from ..reconstruction.spherical import surrounds_sensor
     from .common import check_output, conf_poses, read_scan_inputs, summary
 
     check_output(args.output, args.inputs)
@@ -92,6 +107,7 @@ def run(args) -> int:
         notes.append(f"{len(clouds)} scans posed by their files")
     if len(clouds) == 1 and poses is None:
         cloud = clouds[0]
+        posed = clouds
     else:
         if poses is None:
             from ..alignment import align_scans
@@ -101,17 +117,30 @@ def run(args) -> int:
             aligned = align_scans(clouds, quiet=args.quiet)
             poses = list(aligned.poses)
             notes.append(f"aligned {len(clouds)} scans (reference {labels[0]})")
-        from ..reconstruction.merge import merge_scans
+        posed = [_posed(c, pose) for c, pose in zip(clouds, poses)]
+        if args.method == "spherical" or (args.method == "auto" and all(surrounds_sensor(c) for c in posed)):
+            cloud = None  # scans from inside a scene: each meshed on its sphere, then merged
+        else:
+            from ..reconstruction.merge import merge_scans
 
-        cloud = merge_scans(clouds, poses)
-        notes.append(f"merged {sum(len(c.points) for c in clouds):,} points into {len(cloud.points):,}")
-    method = args.method
-    if method == "auto" and len(clouds) > 1:
-        method = "surface"
-    options = {}
-    if sensor is not None:
-        method, options["sensor"] = "spherical", sensor
-    mesh = reconstruct(cloud, method=method, quiet=args.quiet, **options)
+            cloud = merge_scans(clouds, poses)
+            notes.append(f"merged {sum(len(c.points) for c in clouds):,} points into {len(cloud.points):,}")
+    if cloud is None:
+        from ..reconstruction.mesh_merge import merge_scan_meshes
+
+        meshes = [reconstruct(c, method="spherical", quiet=args.quiet) for c in posed]
+        mesh = merge_scan_meshes(meshes, [m.metadata["sensor"] for m in meshes])
+        cloud = mesh.to_cloud()
+        notes.append(f"{len(meshes)} scans meshed on their sensors' spheres and merged "
+                     f"({sum(mesh.metadata['overlap_dropped']):,} overlapping faces given way to a nearer scan's)")
+    else:
+        method = args.method
+        if method == "auto" and len(clouds) > 1:
+            method = "surface"
+        options = {}
+        if sensor is not None:
+            method, options["sensor"] = "spherical", sensor
+        mesh = reconstruct(cloud, method=method, quiet=args.quiet, **options)
     if not len(mesh.faces):
         raise DegenerateInputError(
             f"no faces could be made from {len(cloud.points):,} points (they lie on a line or a point?)",
@@ -131,7 +160,7 @@ def run(args) -> int:
     lines = [
         (
             f"{', '.join(args.inputs) if len(args.inputs) <= 3 else f'{len(args.inputs)} inputs'} -> {args.output}: "
-            f"{len(mesh.vertices):,} vertices, {len(mesh.faces):,} faces ({mesh.metadata.get('method', method)}), "
+            f"{len(mesh.vertices):,} vertices, {len(mesh.faces):,} faces ({mesh.metadata['method']}), "
             f"{opened}, {q.nonmanifold_edges} non-manifold edges, {seconds:.2f} s"
         )
     ]
