@@ -417,7 +417,13 @@ def test_auto_does_not_take_a_pcd_viewpoint_for_a_range_scan(tmp_path):
     from scanmesh.synthetic import Sphere
 
     pts, _ = Sphere().sample_surface(3000, seed=2)
-    scanmesh.write(tmp_path / "ball.pcd", pts)
+    scanmesh.write(tmp_path / "ball.pcd", pts + [3.0, 0.0, 0.0])  # the default VIEWPOINT (the origin) outside it
     cloud = scanmesh.read(tmp_path / "ball.pcd")
     assert cloud.viewpoint is not None
     assert scanmesh.reconstruct(cloud, quiet=True).metadata["method"] == "surface"
+    # around the viewpoint the ball is a range image of it (nothing hides): the spherical path
+    # takes it (its random samples are no scanner's regular steps: 1% of them are cut off)
+    scanmesh.write(tmp_path / "around.pcd", pts)
+    mesh = scanmesh.reconstruct(scanmesh.read(tmp_path / "around.pcd"), quiet=True)
+    assert mesh.metadata["method"] == "spherical" and mesh.metadata["unreferenced_vertices"] <= 0.01 * len(pts)
+    assert scanmesh.quality(mesh).nonmanifold_edges == 0

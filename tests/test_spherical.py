@@ -135,6 +135,13 @@ def test_auto_leaves_other_clouds_to_their_paths():
     viewpoint[:3, 3] = [0.0, 0.0, 1.05]
     assert not surrounds_sensor(scanmesh.PointCloud(u, viewpoint=viewpoint))
     assert scanmesh.reconstruct(scanmesh.PointCloud(u, viewpoint=viewpoint), quiet=True).metadata["method"] == "surface"
+    # a closed model seen from its centroid, its limbs hiding one another (15.7% of its points)
+    bunny = SHARED_DATA / "bunny" / "reconstruction" / "bun_zipper.ply"
+    if bunny.exists():
+        points = scanmesh.read(bunny).points
+        viewpoint = np.eye(4)
+        viewpoint[:3, 3] = points.mean(axis=0)
+        assert not surrounds_sensor(scanmesh.PointCloud(points, viewpoint=viewpoint))
     # a narrow-field scan (a depth camera) stays on the planar range path
     scan = scanmesh.synthetic.scan(Sphere(), scanmesh.synthetic.look_at([0, 0, 3.0], [0, 0, 0]),
                                    scanmesh.synthetic.PinholeCamera(64, 48, 60.0))

@@ -299,11 +299,14 @@ HALF_ANGLE_DEG = 80.0
 """``auto``'s span test: points farther than this off their mean direction from the sensor do
 not fit one central projection (the planar range path's limit)."""
 
-HIDDEN_SHARE = 0.2
+HIDDEN_SHARE = 0.05
 """``auto``'s ray test: a range image of its sensor has at most this share of points whose
 nearest neighbour in direction lies more than :data:`HIDDEN_DEPTH` farther or nearer along
-the ray. Points all around an object seen from outside have its back behind its front: about
-half of them do."""
+the ray. Measured: synthetic rooms, streets and tunnels from inside, 0.1-0.6%; the vertices of
+closed models seen from their centroid, where their limbs hide one another: the bunny 15.7%,
+the horse 21%, the dragon 51%; an object seen from outside, about half. (A closed object
+that is star-shaped about the viewpoint, a ball around it, hides nothing: it is a range
+image of that point, and the spherical path closes it.)"""
 
 HIDDEN_DEPTH = 0.1
 """Relative range difference at which the nearest point in direction is on another surface."""
