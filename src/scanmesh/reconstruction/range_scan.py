@@ -204,10 +204,7 @@ def reconstruct_range(
     """
     from ..progress import Progress
 
-    max_edge_factor = _positive(max_edge_factor, "max_edge_factor")
-    max_view_angle_deg = _positive(max_view_angle_deg, "max_view_angle_deg")
-    if max_view_angle_deg > 90.0:
-        raise ValueError(f"max_view_angle_deg must be in (0, 90], got {max_view_angle_deg}")
+    max_edge_factor, max_view_angle_deg = carving_limits(max_edge_factor, max_view_angle_deg, right_angle=True)
     if not isinstance(cloud, PointCloud):
         cloud = PointCloud(as_points(cloud))
     original = cloud.points
@@ -321,6 +318,16 @@ def view_frame(cloud: PointCloud, *, view_direction=None) -> ViewFrame:
         if d is not None:
             return ViewFrame(origin, _frame_axes(d), None, "grid")
     return ViewFrame(origin, _frame_axes(_pca_normal(local)), None, "pca")
+
+
+def carving_limits(max_edge_factor, max_view_angle_deg, *, right_angle: bool) -> tuple[float, float]:
+    """The two carving thresholds as floats, checked: a positive edge factor, an angle in
+    ``(0, 90]`` (``(0, 90)`` unless ``right_angle``); ValueError naming the bad one."""
+    factor = _positive(max_edge_factor, "max_edge_factor")
+    angle = _positive(max_view_angle_deg, "max_view_angle_deg")
+    if angle > 90.0 or (angle == 90.0 and not right_angle):
+        raise ValueError(f"max_view_angle_deg must be in (0, 90{']' if right_angle else ')'}, got {max_view_angle_deg}")
+    return factor, angle
 
 
 def _positive(value, name: str) -> float:

@@ -51,7 +51,7 @@ import numpy as np
 
 from ..errors import DegenerateInputError
 from ..geometry import Mesh, PointCloud, as_points, check_finite, index_dtype
-from .range_scan import MAX_VIEW_ANGLE_DEG, _positive
+from .range_scan import MAX_VIEW_ANGLE_DEG, carving_limits
 
 MAX_EDGE_FACTOR = 2.5
 """Default ``max_edge_factor``: the planar range path's, measured here in steps on the sphere."""
@@ -120,10 +120,7 @@ def reconstruct_spherical(
     """
     from ..progress import Progress
 
-    max_edge_factor = _positive(max_edge_factor, "max_edge_factor")
-    max_view_angle_deg = _positive(max_view_angle_deg, "max_view_angle_deg")
-    if max_view_angle_deg >= 90.0:
-        raise ValueError(f"max_view_angle_deg must be in (0, 90), got {max_view_angle_deg}")
+    max_edge_factor, max_view_angle_deg = carving_limits(max_edge_factor, max_view_angle_deg, right_angle=False)
     if not isinstance(cloud, PointCloud):
         cloud = PointCloud(as_points(cloud))
     points = cloud.points
