@@ -161,6 +161,10 @@ def test_bad_input():
         scanmesh.reconstruct(cloud, method="spherical", max_view_angle_deg=90)
     with pytest.raises(DegenerateInputError, match="4"):
         scanmesh.reconstruct(scanmesh.PointCloud(np.eye(3)), method="spherical", sensor=(0.0, 0.0, 0.0))
+    el = np.radians(np.arange(-60.0, 90.0, 1.0))  # one line of a line scanner: its directions span a plane
+    line = 3.0 * np.stack([np.cos(el), np.zeros_like(el), np.sin(el)], axis=1)
+    with pytest.raises(DegenerateInputError, match="one plane through it"):
+        scanmesh.reconstruct(line, method="spherical", sensor=(0.0, 0.0, 0.0))
     # a sensor given by hand equals the viewpoint's
     by_hand = scanmesh.reconstruct(scanmesh.PointCloud(cloud.points), method="spherical", sensor=SENSOR, quiet=True)
     np.testing.assert_array_equal(by_hand.faces, scanmesh.reconstruct(cloud, method="spherical", quiet=True).faces)

@@ -187,7 +187,13 @@ def _sphere_faces(directions: np.ndarray, distance: np.ndarray, seen: np.ndarray
     keep = index[first]
     if len(keep) < 4:
         raise DegenerateInputError(f"reconstruct_spherical: {len(keep)} distinct directions from the sensor; a triangulation needs 4")
-    faces = keep[convex_hull_3d(directions[keep])]
+    try:
+        faces = keep[convex_hull_3d(directions[keep])]
+    except DegenerateInputError:
+        raise DegenerateInputError(
+            "reconstruct_spherical: every direction from the sensor lies in one plane through it (a single line "
+            "of a line scanner?); there is no surface to triangulate on the sphere",
+            hint="give the whole sweep, or reconstruct a planar scan with method='range'") from None
     faces = _nearest_on_ray(faces, directions, distance, seen)
     used = np.zeros(len(directions), bool)
     used[faces.ravel()] = True
