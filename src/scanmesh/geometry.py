@@ -338,6 +338,29 @@ class Mesh:
         return mesh_to_pyvista(self)
 
 
+def join_clouds(clouds):
+    """Point clouds joined into one, in their common frame: the points, and the normals,
+    colours (when all have the same channels) and attributes every cloud has; grids and
+    viewpoints, which belong to one scan, are dropped. One cloud (or a Mesh) is returned as it is."""
+    if len(clouds) == 1:
+        return clouds[0]
+
+    def joined(arrays):
+        return None if any(a is None for a in arrays) else np.concatenate(arrays)
+
+    colours = [c.colors for c in clouds]
+    if colours[0] is not None and any(c is not None and c.shape[1] != colours[0].shape[1] for c in colours):
+        colours = [None]
+    shared = set.intersection(*(set(c.attributes) for c in clouds))
+    return PointCloud(
+        np.concatenate([c.points for c in clouds]),
+        normals=joined([c.normals for c in clouds]),
+        colors=joined(colours),
+        attributes={k: np.concatenate([c.attributes[k] for c in clouds]) for k in sorted(shared)},
+        metadata={"format": clouds[0].metadata.get("format"), "scans": len(clouds)},
+    )
+
+
 def points_of(obj) -> np.ndarray:
     """The ``(n, 3) float64`` points of a PointCloud, a Mesh (its vertices), a trimesh,
     Open3D or PyVista object (:func:`scanmesh.interop.coerce`) or an array."""

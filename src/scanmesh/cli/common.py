@@ -96,25 +96,3 @@ def file_poses(scans):
     poses = [scan.metadata.get("pose") if scan.metadata.get("pose_applied") is False else None for scan in scans]
     return None if any(p is None for p in poses) else np.array(poses)
 
-
-def concatenated(scans):
-    """Point clouds joined into one (in their common frame): points, and the colours,
-    normals and attributes every scan has; grids and viewpoints, which belong to one scan, are dropped."""
-    import numpy as np
-
-    from ..geometry import PointCloud
-
-    if len(scans) == 1:
-        return scans[0]  # a Mesh too
-    joined = lambda arrays: None if any(a is None for a in arrays) else np.concatenate(arrays)  # noqa: E731
-    colours = [s.colors for s in scans]
-    if any(c is not None and c.shape[1] != colours[0].shape[1] for c in colours if colours[0] is not None):
-        colours = [None]
-    shared = set.intersection(*(set(s.attributes) for s in scans))
-    return PointCloud(
-        np.concatenate([s.points for s in scans]),
-        normals=joined([s.normals for s in scans]),
-        colors=joined(colours),
-        attributes={k: np.concatenate([s.attributes[k] for s in scans]) for k in sorted(shared)},
-        metadata={"format": scans[0].metadata.get("format"), "scans": len(scans)},
-    )

@@ -25,9 +25,10 @@ def run(args) -> int:
     import time
 
     from ..errors import ScanmeshError
+    from ..geometry import join_clouds
     from ..io import read, write
     from ..io.registry import extension, read_scans, write_scans
-    from .common import check_output, concatenated, read_input, summary
+    from .common import check_output, read_input, summary
 
     check_output(args.output, [args.input])
     start = time.perf_counter()
@@ -42,7 +43,7 @@ def run(args) -> int:
             write_scans(args.output, scans)
             obj = None
         else:
-            obj = concatenated(scans)
+            obj = join_clouds(scans)
         if len(scans) > 1:
             note = f" ({len(scans)} scans{'' if to_e57 else ', joined in the common frame'})"
         points = sum(len(s.points) for s in scans)

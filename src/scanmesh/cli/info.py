@@ -40,10 +40,10 @@ def describe(path: str, *, spacing: bool = True, drop_invalid: bool = False) -> 
     import numpy as np
 
     from ..geometry import Mesh
-    from ..io import read
-    from ..io.registry import extension
+    from ..io.registry import extension, read_scans
 
-    obj = read(path, drop_invalid=drop_invalid)
+    scans = read_scans(path, drop_invalid=drop_invalid)  # one read: [the file] but for a site (E57)
+    obj = scans[0]
     pts = obj.points
     info: dict = {
         "file": path,
@@ -68,7 +68,7 @@ def describe(path: str, *, spacing: bool = True, drop_invalid: bool = False) -> 
     if grid is not None:
         info["grid"] = {"height": grid.shape[0], "width": grid.shape[1], "filled": int((grid >= 0).sum())}
     if "scans" in obj.metadata:
-        info["scans"], empty = _scans(path, obj, drop_invalid=drop_invalid)
+        info["scans"], empty = _scans(scans)
         if empty:
             info["empty_scans"] = empty
     if spacing:
@@ -80,12 +80,9 @@ def describe(path: str, *, spacing: bool = True, drop_invalid: bool = False) -> 
     return info
 
 
-def _scans(path: str, first, *, drop_invalid: bool) -> tuple[list[dict], list[int]]:
+def _scans(scans) -> tuple[list[dict], list[int]]:
     """Name, point count, grid and scanner position (in the common frame) of each scan of a
     file holding several (E57); and the indices of the scans with no valid point."""
-    from ..io.registry import read_scans
-
-    scans = [first] if first.metadata["scans"] == 1 else read_scans(path, drop_invalid=drop_invalid)
     out = []
     for k, scan in enumerate(scans):
         entry = {"scan": scan.metadata.get("scan", k), "name": scan.metadata.get("name", ""), "points": len(scan.points)}

@@ -106,9 +106,10 @@ def open_page(page: Path) -> str | None:
 def run(args) -> int:
     import time
 
+    from ..geometry import join_clouds
     from ..progress import Progress
     from ..report.view import MAX_FACES, MAX_POINTS, check_budget, describe, view_page
-    from .common import check_output, concatenated, read_scan_inputs
+    from .common import check_output, read_scan_inputs
     from .render import parse_view
 
     max_faces = check_budget(MAX_FACES if args.max_faces is None else args.max_faces, "--max-faces")
@@ -119,7 +120,7 @@ def run(args) -> int:
     start = time.perf_counter()
     name = Path(args.input).name
     with Progress(f"reading {name}"):
-        obj = concatenated([scan for _, scan in read_scan_inputs(args, [args.input])])  # every scan of an E57 site
+        obj = join_clouds([scan for _, scan in read_scan_inputs(args, [args.input])])  # every scan of an E57 site
     with Progress("writing the page"):
         shown = view_page(obj, page, title=name, max_faces=max_faces, max_points=max_points,
                           up=up_axis(args.up, args.input), view=view)

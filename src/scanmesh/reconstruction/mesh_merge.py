@@ -15,14 +15,14 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..geometry import Mesh, index_dtype
+from ..geometry import Mesh, index_dtype, join_clouds
 
 
 def merge_scan_meshes(meshes: list[Mesh], sensors) -> Mesh:
     """One mesh of ``meshes`` (in one frame, each from the sensor at ``sensors[k] (3,)``).
 
-    Vertices: every mesh's vertices, in order (their normals and colours when every mesh
-    has them); faces: each mesh's kept faces, in order. ``metadata``: ``scans``,
+    Vertices: every mesh's vertices, in order (:func:`~scanmesh.geometry.join_clouds`: their
+    normals, colours and attributes when every mesh has them); faces: each mesh's kept faces, in order. ``metadata``: ``scans``,
     ``faces_per_scan`` (kept), ``overlap_dropped`` (faces per scan given way to a nearer
     scan's).
     """
@@ -50,17 +50,12 @@ def merge_scan_meshes(meshes: list[Mesh], sensors) -> Mesh:
     n = int(offsets[-1])
     faces = np.concatenate([m.faces[kept].astype(np.int64) + offsets[k] for k, (m, kept) in enumerate(zip(meshes, keep))])
 
-    def joined(values):
-        return None if any(v is None for v in values) else np.concatenate(values)
-
-    colours = [m.colors for m in meshes]
-    if any(c is not None and c.shape[1] != colours[0].shape[1] for c in colours if colours[0] is not None):
-        colours = [None]
+    vertices = join_clouds([m.to_cloud() for m in meshes])
     metadata = {
         "method": "spherical",
         "scans": len(meshes),
         "faces_per_scan": [int(k.sum()) for k in keep],
         "overlap_dropped": [int((~k).sum()) for k in keep],
     }
-    return Mesh(np.concatenate([m.vertices for m in meshes]), faces.astype(index_dtype(n)), normals=joined([m.normals for m in meshes]),
-                colors=joined(colours), metadata=metadata)
+    return Mesh(vertices.points, faces.astype(index_dtype(n)), normals=vertices.normals, colors=vertices.colors,
+                attributes=vertices.attributes, metadata=metadata)
