@@ -56,6 +56,7 @@ _EXPORTS = {
     "align": "scanmesh.alignment.icp:align",
     "register_global": "scanmesh.alignment.global_registration:register_global",
     "align_scans": "scanmesh.alignment:align_scans",
+    "tin": "scanmesh.tiled_tin:tin",
 }
 
 __all__ = [
@@ -93,6 +94,7 @@ __all__ = [
     "render",
     "smooth",
     "synthetic",
+    "tin",
     "view_page",
     "voronoi",
     "write",

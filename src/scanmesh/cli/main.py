@@ -15,7 +15,7 @@ import warnings
 
 VERBS = [
     "info", "convert", "triangulate", "hull", "emst", "reconstruct", "smooth", "compare", "align", "synth", "render",
-    "view", "report", "demo", "precompile",
+    "view", "tin", "report", "demo", "precompile",
 ]
 JIT_LOG = "SCANMESH_JIT_LOG"  # set: say on stderr at exit what numba compiled (for benchmarks and tests)
 
