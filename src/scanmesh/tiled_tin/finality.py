@@ -194,13 +194,14 @@ def _mark_edge(ax, ay, bx, by, axis, left, right, leaf_cell, rect, box, count, k
 
 
 @njit(cache=True)
-def unfinished(X, Y, T, hull, own, axis, left, right, leaf_cell, rect, box, count, known, H, need):
+def unfinished(X, Y, T, hull, own, axis, left, right, leaf_cell, rect, box, count, known, H, need, bad_vertex):
     """Count the local triangles (``T (m, 3)``) and hull edges (``hull (k,)`` CCW loop) touching an
     own point (``own (n,) bool``) that are not final, widening ``need (c, 4)`` (boxes, empty
     as ``x0 > x1``) over the parts of cells to load. The other arguments: the layout's tree,
     the cells' point ``count``, the bounding ``box (c, 4)`` of their points, the box
     ``known (c, 4)`` of each cell within which its points are loaded, and a box ``H`` within
-    which every point is loaded (a shortcut for the common case)."""
+    which every point is loaded (a shortcut for the common case). ``bad_vertex (n,) bool``
+    is set at the own vertices of what is not final."""
     stack = np.empty(_STACK, np.int64)
     pieces = np.empty((4, 4))
     bad = 0
@@ -211,10 +212,15 @@ def unfinished(X, Y, T, hull, own, axis, left, right, leaf_cell, rect, box, coun
         cx, cy, r = _disc(X, Y, a, b, c)
         if cx - r >= H[0] and cx + r <= H[2] and cy - r >= H[1] and cy + r <= H[3]:
             continue
-        bad += _mark_disc(cx, cy, r, axis, left, right, leaf_cell, rect, box, count, known, need, stack, pieces)
+        if _mark_disc(cx, cy, r, axis, left, right, leaf_cell, rect, box, count, known, need, stack, pieces):
+            bad += 1
+            for v in (a, b, c):
+                bad_vertex[v] |= own[v]
     k = hull.shape[0]
     for i in range(k):
         a, b = hull[i], hull[(i + 1) % k]
-        if own[a] or own[b]:
-            bad += _mark_edge(X[a], Y[a], X[b], Y[b], axis, left, right, leaf_cell, rect, box, count, known, need, stack, pieces)
+        if (own[a] or own[b]) and _mark_edge(X[a], Y[a], X[b], Y[b], axis, left, right, leaf_cell, rect, box, count, known, need, stack, pieces):
+            bad += 1
+            bad_vertex[a] |= own[a]
+            bad_vertex[b] |= own[b]
     return bad

@@ -136,7 +136,7 @@ def tin(
             ranges = plan_ranges(counts)
             cells = max(1, math.ceil(n / max(tile / CELLS_PER_TILE, 1)))
             stride = max(1, n // min(max(SAMPLES_PER_CELL * cells, 1 << 18), 1 << 24))
-            src_f = cl.scatter([srcs], broadcast=True)[0]
+            src_f = cl.scatter([srcs], broadcast=True, hash=False)[0]
             sampled = _gather(cl, [cl.submit(sample_range, src_f, r, stride, pure=False) for r in ranges], "sampling", quiet)
             bounds = np.array([b for b, _, _ in sampled])
             hull = survey_hull([h for _, _, h in sampled])
@@ -150,11 +150,11 @@ def tin(
                 vertices = os.path.join(spill, "vertices.bin")
                 with open(vertices, "wb") as handle:
                     handle.truncate(24 * n)
-            layout_f = cl.scatter(layout, broadcast=True)
+            layout_f = cl.scatter(layout, broadcast=True, hash=False)
             spilled = _gather(cl, [cl.submit(spill_range, src_f, r, layout_f, spill, vertices, pure=False) for r in ranges], "bucketing", quiet)
             cell_points = cell_table(layout, spilled)
-            table = cl.scatter(cell_points, broadcast=True)
-            hull_f = cl.scatter(hull, broadcast=True)
+            table = cl.scatter(cell_points, broadcast=True, hash=False)
+            hull_f = cl.scatter(hull, broadcast=True, hash=False)
             t = lap("spill", t)
             counts_per_tile = np.bincount(layout.cell_tile, weights=cell_points.count, minlength=layout.tiles)
             todo = [k for k in range(layout.tiles) if counts_per_tile[k] > 0]

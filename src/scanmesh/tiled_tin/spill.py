@@ -143,18 +143,21 @@ def cell_table(layout, spilled: list[tuple[np.ndarray, np.ndarray, np.ndarray]])
     return CellTable(ptr, rng[order], first[order], size[order], count, np.ascontiguousarray(box))
 
 
-def read_cells(folder: str, table: CellTable, cells: np.ndarray) -> np.ndarray:
-    """The records of ``cells`` (sorted), range after range: within each cell, in increasing id."""
+def read_cells(folder: str, table: CellTable, cells: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The records of ``cells`` (sorted), range after range — within each cell, in increasing
+    id — and the cell of each record."""
     entries = np.concatenate([np.arange(table.ptr[c], table.ptr[c + 1]) for c in cells]) if len(cells) else np.zeros(0, np.int64)
     if len(entries) == 0:
-        return np.zeros(0, RECORD)
+        return np.zeros(0, RECORD), np.zeros(0, np.int64)
+    cell_of = np.repeat(np.asarray(cells, np.int64), np.diff(table.ptr)[cells])
     rng = table.range_of[entries]
     order = np.lexsort((table.first[entries], rng))
+    entries, cell_of, rng = entries[order], cell_of[order], rng[order]
     parts = []
     for r in np.unique(rng):
-        pick = entries[order][rng[order] == r]
+        pick = entries[rng == r]
         parts.extend(_read_runs(range_file(folder, int(r)), table.first[pick], table.size[pick]))
-    return np.concatenate(parts)
+    return np.concatenate(parts), np.repeat(cell_of, table.size[entries])
 
 
 def _read_runs(path: str, first: np.ndarray, size: np.ndarray) -> list[np.ndarray]:

@@ -1,4 +1,4 @@
-"""Numba kernels of a tile's output: its owned triangles in canonical order, their edge lengths."""
+"""Numba kernels of a tile's output: which triangles it owns, their canonical order, their edge lengths."""
 
 from __future__ import annotations
 
@@ -7,26 +7,38 @@ from numba import njit
 
 
 @njit(cache=True)
-def canonical_owned(T, ids, own):
-    """The rows of ``T (m, 3)`` (local vertices with global ``ids (n,)``) whose lowest-id vertex is
-    ``own``, each rotated to start at that vertex (orientation kept), sorted by their ids:
-    (f, 3) int64 local vertices."""
+def owned(T, ids, own):
+    """(m,) bool: the rows of ``T (m, 3)`` (local vertices with global ``ids (n,)``) whose lowest-id vertex is ``own``."""
     m = T.shape[0]
-    out = np.empty((m, 3), np.int64)
-    f = 0
+    out = np.empty(m, np.bool_)
     for t in range(m):
         k = 0
         if ids[T[t, 1]] < ids[T[t, k]]:
             k = 1
         if ids[T[t, 2]] < ids[T[t, k]]:
             k = 2
-        if own[T[t, k]]:
-            for j in range(3):
-                out[f, j] = T[t, (k + j) % 3]
-            f += 1
-    out = out[:f]
-    order = np.argsort(ids[out[:, 0]], kind="mergesort")
-    out = out[order]
+        out[t] = own[T[t, k]]
+    return out
+
+
+@njit(cache=True)
+def canonical(F, ids):
+    """The triangles ``F (f, 3)`` (rows of points with global ``ids``), each rotated to start at
+    its lowest id (orientation kept), sorted by their ids: (f, 3) int64 rows."""
+    f = F.shape[0]
+    out = np.empty((f, 3), np.int64)
+    for t in range(f):
+        k = 0
+        if ids[F[t, 1]] < ids[F[t, k]]:
+            k = 1
+        if ids[F[t, 2]] < ids[F[t, k]]:
+            k = 2
+        for j in range(3):
+            out[t, j] = F[t, (k + j) % 3]
+    key = np.empty(f, np.int64)
+    for t in range(f):
+        key[t] = ids[out[t, 0]]
+    out = out[np.argsort(key)]
     i = 0
     while i < f:  # within each run of one first vertex (a few triangles), order by the other two
         j = i + 1
@@ -40,6 +52,31 @@ def canonical_owned(T, ids, own):
                 q -= 1
             out[q + 1, 1], out[q + 1, 2] = a, b
         i = j
+    return out
+
+
+@njit(cache=True)
+def touching(T, flag):
+    """(m,) bool: the rows of ``T (m, 3)`` with a vertex where ``flag (n,) bool`` is set."""
+    m = T.shape[0]
+    out = np.empty(m, np.bool_)
+    for t in range(m):
+        out[t] = flag[T[t, 0]] or flag[T[t, 1]] or flag[T[t, 2]]
+    return out
+
+
+@njit(cache=True)
+def lowest_flagged(T, ids, among, flag):
+    """(m,) bool: the rows of ``T (m, 3)`` whose lowest-id vertex where ``among`` is set has ``flag`` set."""
+    m = T.shape[0]
+    out = np.zeros(m, np.bool_)
+    for t in range(m):
+        best = -1
+        for j in range(3):
+            v = T[t, j]
+            if among[v] and (best < 0 or ids[v] < ids[best]):
+                best = v
+        out[t] = best >= 0 and flag[best]
     return out
 
 
