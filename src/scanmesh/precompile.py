@@ -76,6 +76,10 @@ JOBS: dict[str, list[str]] = {
         "view {d}/blob_truth.ply -o {d}/out/mesh.html --no-open --max-faces 200",
         "view {d}/sphere.pcd -o {d}/out/cloud.html --no-open --max-points 100",
     ],
+    "survey": [  # the survey generator, and tin's kernels in a worker process of its own
+        "synth terrain --points 20000 -o {d}/out/survey.laz",
+        "tin {d}/out/survey.laz -o {d}/out/tin --workers 1 --tile 5000 --merge {d}/out/tin.ply --dem 5",
+    ],
 }
 
 
@@ -88,7 +92,7 @@ JOBS: dict[str, list[str]] = {
 # surface_back 14.8, range 9.0, plane 11.9 (35.7).
 LANES: tuple[tuple[str, ...], ...] = (
     ("inputs", "surface", "align", "mesh", "formats"),
-    ("surface_back", "range", "plane"),
+    ("surface_back", "range", "plane", "survey"),
 )
 
 
