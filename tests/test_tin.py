@@ -258,3 +258,18 @@ def test_cli_errors_are_one_line(tmp_path, args, message):
 def test_import_scanmesh_imports_no_dask():
     code = "import sys, scanmesh, scanmesh.tiled_tin; assert not [m for m in sys.modules if m.split('.')[0] in ('dask', 'distributed', 'rasterio')]"
     subprocess.run([sys.executable, "-c", code], check=True)
+
+
+def test_a_laz_whose_header_lies_about_its_count_leaves_nothing(tmp_path, client):
+    pytest.importorskip("laspy")
+    from scanmesh.errors import FormatError
+    from scanmesh.synthetic.survey import write_survey
+
+    write_survey(tmp_path / "s.laz", 20_000, seed=3, quiet=True)
+    raw = bytearray((tmp_path / "s.laz").read_bytes())
+    assert raw[25] == 4  # LAS 1.4: the 64-bit count
+    raw[247:255] = (20_010).to_bytes(8, "little")
+    (tmp_path / "lies.laz").write_bytes(bytes(raw))
+    with pytest.raises(FormatError, match="header claims 20,010 points but the file holds only 20,000"):
+        tin(str(tmp_path / "lies.laz"), tmp_path / "out", tile=5_000, client=client)
+    assert os.listdir(tmp_path / "out") == []
