@@ -68,6 +68,24 @@ def _prepare_folder(out: str) -> None:
             os.unlink(name)
 
 
+def _same(value):
+    return value
+
+
+def _put(client, value):
+    """A future of ``value`` for many tasks to share. Made by a task rather than scattered, so
+    the scheduler can make it again when the worker holding it dies (scattered data is lost)."""
+    return client.submit(_same, value, pure=False)
+
+
+def _remove_strays(out: str) -> None:
+    """Remove the temporary tile files of tasks whose worker was killed while writing (their
+    rerun wrote the tile again)."""
+    for name in glob.glob(os.path.join(out, ".tile_*.ply.*.tmp")):
+        with contextlib.suppress(FileNotFoundError):
+            os.unlink(name)
+
+
 def _gather(client, futures, stage: str, quiet: bool) -> list:
     """Results of ``futures`` in their order, with a progress bar over their completion."""
     dd = distributed()
@@ -136,7 +154,7 @@ def tin(
             ranges = plan_ranges(counts)
             cells = max(1, math.ceil(n / max(tile / CELLS_PER_TILE, 1)))
             stride = max(1, n // min(max(SAMPLES_PER_CELL * cells, 1 << 18), 1 << 24))
-            src_f = cl.scatter([srcs], broadcast=True, hash=False)[0]
+            src_f = _put(cl, srcs)
             sampled = _gather(cl, [cl.submit(sample_range, src_f, r, stride, pure=False) for r in ranges], "sampling", quiet)
             bounds = np.array([b for b, _, _ in sampled])
             hull = survey_hull([h for _, _, h in sampled])
@@ -150,11 +168,11 @@ def tin(
                 vertices = os.path.join(spill, "vertices.bin")
                 with open(vertices, "wb") as handle:
                     handle.truncate(24 * n)
-            layout_f = cl.scatter(layout, broadcast=True, hash=False)
+            layout_f = _put(cl, layout)
             spilled = _gather(cl, [cl.submit(spill_range, src_f, r, layout_f, spill, vertices, pure=False) for r in ranges], "bucketing", quiet)
             cell_points = cell_table(layout, spilled)
-            table = cl.scatter(cell_points, broadcast=True, hash=False)
-            hull_f = cl.scatter(hull, broadcast=True, hash=False)
+            table = _put(cl, cell_points)
+            hull_f = _put(cl, hull)
             t = lap("spill", t)
             counts_per_tile = np.bincount(layout.cell_tile, weights=cell_points.count, minlength=layout.tiles)
             todo = [k for k in range(layout.tiles) if counts_per_tile[k] > 0]
@@ -163,6 +181,7 @@ def tin(
             futures = [cl.submit(triangulate_tile, k, layout_f, table, hull_f, spill, path, n, pure=False) for k, path in zip(todo, names)]
             entries = _gather(cl, futures, "triangulating", quiet)
             t = lap("triangulate", t)
+            _remove_strays(out)
             peaks = worker_peaks(cl)
             index = _index(srcs, n, box, z_range, tile, entries)
             write_index(out, index)
@@ -182,6 +201,7 @@ def tin(
         for name in [os.path.join(out, INDEX_NAME), *written]:
             with contextlib.suppress(FileNotFoundError):
                 os.unlink(name)
+        _remove_strays(out)
         raise
     finally:
         shutil.rmtree(spill, ignore_errors=True)
