@@ -19,13 +19,17 @@ Sign conventions:
   ``0`` collinear (twice the signed area of the triangle).
 - ``incircle(a, b, c, d) > 0`` iff ``d`` lies strictly inside the circle through the
   counter-clockwise ``a, b, c`` (negated if ``a, b, c`` are clockwise), ``0`` if cocircular.
+  ``incircle_perturbed`` breaks those ties by a symbolic perturbation of the lift keyed
+  on the points' lexicographic order (the rule of the Delaunay engine), and
+  ``incircle_keyed_xy`` by one keyed on integers the caller gives; both share one
+  resolver, :func:`incircle_tie`.
 - ``orient3d(a, b, c, d) > 0`` iff ``d`` lies below the plane through ``a, b, c``, where
   "below" means ``a, b, c`` appear counter-clockwise seen from above; this is
   ``det[a - d, b - d, c - d]``.
 
 The ``*_xy`` / ``*_xyz`` kernels take scalar coordinates and are ``njit`` functions for
-use inside other numba code; :func:`orient2d`, :func:`incircle` and :func:`orient3d` are
-the Python-callable, broadcasting wrappers. Nothing here is compiled with ``fastmath``.
+use inside other numba code; :func:`orient2d`, :func:`incircle`, :func:`incircle_perturbed`
+and :func:`orient3d` are the Python-callable, broadcasting wrappers. Nothing here is compiled with ``fastmath``.
 """
 
 from __future__ import annotations
@@ -391,8 +395,9 @@ def _incircle_adapt(ax, ay, bx, by, cx, cy, dx, dy, permanent):
 
 
 @njit(cache=True, inline="always")
-def incircle_xy(ax, ay, bx, by, cx, cy, dx, dy):
-    """Exact-sign in-circle test: > 0 iff ``d`` is inside the circle through CCW ``a, b, c``."""
+def _incircle_filter(ax, ay, bx, by, cx, cy, dx, dy):
+    """The float incircle determinant and its permanent, from which the filter's error bound
+    follows (shared by :func:`incircle_xy` and :func:`incircle_perturbed_xy`)."""
     adx = ax - dx
     bdx = bx - dx
     cdx = cx - dx
@@ -414,9 +419,139 @@ def incircle_xy(ax, ay, bx, by, cx, cy, dx, dy):
         + (abs(cdxady) + abs(adxcdy)) * blift
         + (abs(adxbdy) + abs(bdxady)) * clift
     )
+    return det, permanent
+
+
+@njit(cache=True, inline="always")
+def incircle_xy(ax, ay, bx, by, cx, cy, dx, dy):
+    """Exact-sign in-circle test: > 0 iff ``d`` is inside the circle through CCW ``a, b, c``."""
+    det, permanent = _incircle_filter(ax, ay, bx, by, cx, cy, dx, dy)
     if abs(det) > _ICC_ERR_A * permanent:
         return det
     return _incircle_adapt(ax, ay, bx, by, cx, cy, dx, dy, permanent)
+
+
+# ------------------------------------- in-circle ties broken by perturbing the lift
+
+
+@njit(cache=True, inline="always")
+def _lift_cofactor(ax, ay, bx, by, cx, cy, dx, dy, r):
+    """The cofactor of row ``r``'s lift in ``det[x, y, x² + y², 1]`` over rows a, b, c, d:
+    ``(-1)^r`` times the orientation of the other three rows, in order."""
+    if r == 0:
+        return orient2d_xy(bx, by, cx, cy, dx, dy)
+    if r == 1:
+        return -orient2d_xy(ax, ay, cx, cy, dx, dy)
+    if r == 2:
+        return orient2d_xy(ax, ay, bx, by, dx, dy)
+    return -orient2d_xy(ax, ay, bx, by, cx, cy)
+
+
+@njit(cache=True, inline="always")
+def _tie_by_keys(ax, ay, bx, by, cx, cy, dx, dy, ka, kb, kc, kd):
+    """The in-circle sign of cocircular ``a, b, c, d`` when each lift ``x² + y²`` is raised by
+    ``eps^(1 + key)`` (``eps > 0`` infinitesimal), the keys ``ka, kb, kc, kd`` being integers.
+
+    The raised determinant is ``incircle + sum_r eps^(1 + k_r) cofactor_r`` (two raised rows
+    never meet in one term: they share the column), so its sign is that of the non-zero
+    cofactor of the lowest key, then the next one, ... (:func:`_lift_cofactor`); 0 when all
+    four vanish (the four points on one line). Equal keys name the same point, whose two
+    rows make the raised determinant 0 too. The magnitude is the cofactor's (an
+    orientation), not the determinant's. Called through :func:`incircle_tie` and
+    :func:`_incircle_adapt_perturbed`, both out of line.
+    """
+    # rows sorted by key (a sorting network on (key, row) pairs)
+    k0, r0, k1, r1, k2, r2, k3, r3 = ka, 0, kb, 1, kc, 2, kd, 3
+    if k1 < k0:
+        k0, r0, k1, r1 = k1, r1, k0, r0
+    if k3 < k2:
+        k2, r2, k3, r3 = k3, r3, k2, r2
+    if k2 < k0:
+        k0, r0, k2, r2 = k2, r2, k0, r0
+    if k3 < k1:
+        k1, r1, k3, r3 = k3, r3, k1, r1
+    if k2 < k1:
+        k1, r1, k2, r2 = k2, r2, k1, r1
+    if k0 == k1 or k1 == k2 or k2 == k3:
+        return 0.0
+    for r in (r0, r1, r2, r3):
+        m = _lift_cofactor(ax, ay, bx, by, cx, cy, dx, dy, r)
+        if m != 0.0:
+            return m
+    return 0.0
+
+
+@njit(cache=True)
+def incircle_tie(ax, ay, bx, by, cx, cy, dx, dy, ka, kb, kc, kd):
+    """:func:`_tie_by_keys`, the sign of cocircular ``a, b, c, d`` with lifts raised by
+    ``eps^(1 + key)``, lowest key perturbed most. Out of line: ties are rare, and inlined its
+    four orientation tests would be compiled into every call site."""
+    return _tie_by_keys(ax, ay, bx, by, cx, cy, dx, dy, ka, kb, kc, kd)
+
+
+@njit(cache=True, inline="always")
+def incircle_keyed_xy(ax, ay, bx, by, cx, cy, dx, dy, ka, kb, kc, kd):
+    """:func:`incircle_xy` with its ties broken by the integer keys of the four points (lowest
+    key perturbed most, :func:`incircle_tie`); 0 only for equal keys or four collinear points."""
+    det = incircle_xy(ax, ay, bx, by, cx, cy, dx, dy)
+    if det != 0.0:
+        return det
+    return incircle_tie(ax, ay, bx, by, cx, cy, dx, dy, ka, kb, kc, kd)
+
+
+@njit(cache=True, inline="always")
+def _lex_before(px, py, qx, qy):
+    """1 if ``p`` is before ``q`` in lexicographic (x, then y) order, else 0 (no branches)."""
+    return np.int64((px < qx) | ((px == qx) & (py < qy)))
+
+
+@njit(cache=True)
+def _incircle_adapt_perturbed(ax, ay, bx, by, cx, cy, dx, dy, permanent):
+    """:func:`incircle_xy`'s slow path; where it gives 0, the tie resolver keyed by the four
+    points' ranks in lexicographic (x, y) order. Out of line, and with the resolver inlined
+    too big for LLVM to inline into the callers: their fast path stays that of incircle_xy."""
+    det = _incircle_adapt(ax, ay, bx, by, cx, cy, dx, dy, permanent)
+    if det != 0.0:
+        return det
+    if (ax == bx and ay == by) or (ax == cx and ay == cy) or (ax == dx and ay == dy):
+        return 0.0
+    if (bx == cx and by == cy) or (bx == dx and by == dy) or (cx == dx and cy == dy):
+        return 0.0
+    # distinct points: of p and q, exactly one is before the other
+    ab = _lex_before(ax, ay, bx, by)
+    ac = _lex_before(ax, ay, cx, cy)
+    ad = _lex_before(ax, ay, dx, dy)
+    bc = _lex_before(bx, by, cx, cy)
+    bd = _lex_before(bx, by, dx, dy)
+    cd = _lex_before(cx, cy, dx, dy)
+    ka = 3 - ab - ac - ad
+    kb = ab + 2 - bc - bd
+    kc = ac + bc + 1 - cd
+    kd = ad + bd + cd
+    return _tie_by_keys(ax, ay, bx, by, cx, cy, dx, dy, ka, kb, kc, kd)
+
+
+@njit(cache=True, inline="always")
+def incircle_perturbed_xy(ax, ay, bx, by, cx, cy, dx, dy):
+    """:func:`incircle_xy` with its ties broken by symbolic perturbation keyed on the coordinates.
+
+    Each point's lift ``x² + y²`` is raised by ``eps^(1 + rank)``, ``rank`` its place in the
+    lexicographic (x, then y) order of the point set (Devillers & Teillaud's perturbation, as in
+    CGAL's perturbed ``side_of_oriented_circle``): where ``incircle_xy`` is 0 the sign is that
+    of the lift cofactor of the lexicographically smallest of the four whose cofactor is
+    non-zero, then the next (:func:`incircle_tie`). For four distinct cocircular points (no
+    three of them collinear) that is the smallest one, taken to lie just outside the circle
+    through the other three. Only the four points' own order matters, so every subset and
+    every ordering of a point set decides alike. 0 only when the four points are collinear or
+    two of them are equal; otherwise d is strictly inside or outside.
+
+    The filter is :func:`incircle_xy`'s, so where it decides (almost always) this costs the
+    same; ties are looked for only behind it, out of line (:func:`_incircle_adapt_perturbed`).
+    """
+    det, permanent = _incircle_filter(ax, ay, bx, by, cx, cy, dx, dy)
+    if abs(det) > _ICC_ERR_A * permanent:
+        return det
+    return _incircle_adapt_perturbed(ax, ay, bx, by, cx, cy, dx, dy, permanent)
 
 
 # ---------------------------------------------------------------- orient3d
@@ -470,6 +605,12 @@ def _incircle_many(a, b, c, d, out):
 
 
 @njit(cache=True)
+def _incircle_perturbed_many(a, b, c, d, out):
+    for i in range(out.shape[0]):
+        out[i] = incircle_perturbed_xy(a[i, 0], a[i, 1], b[i, 0], b[i, 1], c[i, 0], c[i, 1], d[i, 0], d[i, 1])
+
+
+@njit(cache=True)
 def _orient3d_many(a, b, c, d, out):
     for i in range(out.shape[0]):
         out[i] = orient3d_xyz(
@@ -519,6 +660,17 @@ def incircle(a, b, c, d):
     (a, b, c, d), shape = _broadcast_points((a, b, c, d), 2)
     out = np.empty(a.shape[0])
     _incircle_many(a, b, c, d, out)
+    return _finish(out, shape)
+
+
+def incircle_perturbed(a, b, c, d):
+    """:func:`incircle` with exact ties (cocircular points) broken by the symbolic perturbation
+    the Delaunay engine uses (:func:`incircle_perturbed_xy`): non-zero unless the four points
+    are collinear or two of them are equal. Shapes as in :func:`orient2d`.
+    """
+    (a, b, c, d), shape = _broadcast_points((a, b, c, d), 2)
+    out = np.empty(a.shape[0])
+    _incircle_perturbed_many(a, b, c, d, out)
     return _finish(out, shape)
 
 

@@ -37,7 +37,22 @@ def delaunay(points, *, method: str = "dnc") -> Triangulation:
     Triangulation whose indices refer to ``points``: CCW ``triangles``, ``neighbors``
     (-1 on the hull), CCW ``hull`` with collinear boundary points, and the
     ``duplicates`` map (equal points are merged, only the first occurrence is used).
-    Where several Delaunay triangulations exist (cocircular points) one of them is returned.
+
+    Where several Delaunay triangulations exist (four or more cocircular points), the one
+    returned is the Delaunay triangulation of the points under a symbolic perturbation of
+    the lifting map (Devillers & Teillaud, as CGAL's perturbed ``side_of_oriented_circle``):
+    each point's lift ``x² + y²`` is raised by ``eps^(1 + r)``, ``eps`` infinitesimal and ``r``
+    the point's rank in lexicographic (x, then y) order. So four cocircular points are
+    decided as if the lexicographically smallest of them lay just outside the circle
+    through the other three (a unit square is split by the diagonal that avoids its
+    lower-left corner); no point is ever taken to be on a circumcircle. The rule
+    depends only on the coordinates, so every method returns the same triangles, a
+    permutation of the input gives the same triangles (indices renamed; among equal points
+    the first occurrence in the given order represents them), and for any subset S of the
+    points every triangle whose three vertices are in S is also a triangle of
+    ``delaunay(S)``. Orientations are not perturbed: the hull keeps its collinear points, and
+    the result is a Delaunay triangulation of the unperturbed points too (no point strictly
+    inside a circumcircle).
 
     Raises
     ------

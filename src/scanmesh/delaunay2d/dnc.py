@@ -12,7 +12,9 @@ The subdivision is stored as flat int32 arrays over half-edges ``e`` (``e ^ 1`` 
 twin): ``org[e]`` its origin vertex, ``onext[e]`` / ``oprev[e]`` the next half-edge out
 of the same origin counter-clockwise / clockwise. Deleted edges are recycled, so 3n
 edges suffice. The tree is walked with an explicit stack (depth ~ log2 n); every
-geometric decision uses the exact predicates of :mod:`scanmesh.predicates`.
+geometric decision uses the exact predicates of :mod:`scanmesh.predicates`, the in-circle
+test with its ties broken by the perturbation keyed on coordinates, so the result is the
+one triangulation every method returns.
 """
 
 from __future__ import annotations
@@ -20,7 +22,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from scanmesh.predicates import incircle_xy, orient2d_xy
+from scanmesh.predicates import incircle_perturbed_xy, orient2d_xy
 from scanmesh.tie_order import order_tie_runs
 
 _STACK = 256  # explicit-stack depth; the tree depth is about 2 * log2(n) < 130 for any n < 2^63
@@ -171,7 +173,10 @@ def _ccw(p, a, b, c):
 
 @njit(cache=True, inline="always")
 def _inside(p, a, b, c, d):
-    return incircle_xy(p[a, 0], p[a, 1], p[b, 0], p[b, 1], p[c, 0], p[c, 1], p[d, 0], p[d, 1]) > 0.0
+    """Is d strictly inside the circle of CCW a, b, c, ties broken by the perturbation keyed on
+    coordinates (:func:`scanmesh.predicates.incircle_perturbed_xy`; rows of ``p`` are not in
+    lexicographic order here)? False when d is a or b (a candidate ring wrapped round)."""
+    return incircle_perturbed_xy(p[a, 0], p[a, 1], p[b, 0], p[b, 1], p[c, 0], p[c, 1], p[d, 0], p[d, 1]) > 0.0
 
 
 # ------------------------------------------------------------------ leaves and merges

@@ -7,6 +7,8 @@ optional ``ghost`` vertex, a symbolic point at infinity (pass -1 for none): a tr
 ``(x, y, ghost)`` stands for the open half-plane left of ``x -> y`` outside the hull,
 and its "circumcircle" is that half-plane plus the open segment ``x y``. With the ghost
 every triangulation covers the whole plane and hull edges flip like any other.
+In-circle ties are broken by the symbolic perturbation of :mod:`scanmesh.predicates`
+keyed on coordinates, so the flips end at the one triangulation of the perturbed points.
 """
 
 from __future__ import annotations
@@ -14,7 +16,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from scanmesh.predicates import incircle_xy, orient2d_xy
+from scanmesh.predicates import incircle_perturbed_xy, orient2d_xy
 
 
 @njit(cache=True, inline="always")
@@ -38,7 +40,13 @@ def _strictly_between(P, x, y, q):
 
 @njit(cache=True)
 def in_circle(P, T, t, q, ghost):
-    """Is vertex q strictly inside the circumcircle of triangle t (ghost rules above)?"""
+    """Is vertex q strictly inside the circumcircle of triangle t (ghost rules above)?
+
+    For a real triangle, ties (q on the circle) are broken by the perturbation keyed on
+    coordinates (:func:`scanmesh.predicates.incircle_perturbed_xy`): q is then strictly
+    inside or outside, never on. The ghost's half-planes are not perturbed (the lift
+    perturbation leaves orientations, hence the hull, alone).
+    """
     if q == ghost:
         return False
     for k in range(3):
@@ -50,7 +58,7 @@ def in_circle(P, T, t, q, ghost):
                 return o > 0.0
             return _strictly_between(P, x, y, q)
     a, b, c = T[t, 0], T[t, 1], T[t, 2]
-    return incircle_xy(P[a, 0], P[a, 1], P[b, 0], P[b, 1], P[c, 0], P[c, 1], P[q, 0], P[q, 1]) > 0.0
+    return incircle_perturbed_xy(P[a, 0], P[a, 1], P[b, 0], P[b, 1], P[c, 0], P[c, 1], P[q, 0], P[q, 1]) > 0.0
 
 
 @njit(cache=True)

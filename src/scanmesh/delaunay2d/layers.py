@@ -9,7 +9,9 @@ next outer or the next inner edge, whichever keeps the triangulation valid, choo
 in-circle when both do (as the merge step of divide and conquer). The innermost
 layer is a convex polygon (clipped ear by ear), a segment (whose loop runs there and back)
 or one point. Lawson flips (:func:`scanmesh.delaunay2d.flips.make_delaunay`) then turn
-this triangulation into the Delaunay one. Every decision is an exact predicate.
+this triangulation into the Delaunay one. Every decision is an exact predicate, in-circle
+ties broken by the perturbation keyed on coordinates (:mod:`scanmesh.predicates`), so the
+flips end at the same triangulation as the other methods.
 """
 
 from __future__ import annotations
@@ -19,7 +21,7 @@ from numba import njit
 
 from scanmesh.delaunay2d.flips import make_delaunay
 from scanmesh.hull.monotone import chain
-from scanmesh.predicates import incircle_xy, orient2d_xy
+from scanmesh.predicates import incircle_perturbed_xy, orient2d_xy
 
 # _in_cone's flag as np.bool_, not True/False: numba compiles a kernel once per literal
 # argument value, so a literal pair means two compiled copies.
@@ -97,7 +99,7 @@ def _annulus(P, O, I, T, cnt):
     From the bridge (o, i) the next triangle is (o, o', i) or (o, i', i), o' and i' the
     successors: the inner step needs o strictly right of i -> i', the outer step needs
     the triangle to keep clear of the inner polygon's corner at i. When both are
-    possible the in-circle test picks the locally Delaunay one (as in a merge step).
+    possible the (perturbed) in-circle test picks the locally Delaunay one (as in a merge step).
     """
     m = O.shape[0]
     k = I.shape[0]
@@ -115,7 +117,7 @@ def _annulus(P, O, I, T, cnt):
             _in_cone(P, ib, oa, oa1, ib1, _YES) or _in_cone(P, ib, oa, oa1, ib0, _YES) or _in_cone(P, ib, ib1, ib0, oa1, _NO)
         )
         if inner and outer:
-            inner = incircle_xy(P[oa, 0], P[oa, 1], P[oa1, 0], P[oa1, 1], P[ib, 0], P[ib, 1], P[ib1, 0], P[ib1, 1]) > 0.0
+            inner = incircle_perturbed_xy(P[oa, 0], P[oa, 1], P[oa1, 0], P[oa1, 1], P[ib, 0], P[ib, 1], P[ib1, 0], P[ib1, 1]) > 0.0
         elif not (inner or outer):
             ok = False
             inner = b < k

@@ -17,8 +17,9 @@ deleting, around the angularly sorted neighbours, every ``q`` whose circle throu
 current ring neighbours ``a, c`` leaves ``p`` outside or on it (the angular sort goes by a
 float pseudo-angle first, then is checked and completed with the exact orientation
 test). Ties (four cocircular points) are broken by symbolic perturbation of the lifting
-map, ``|x|^2 + eps^(index)``, with the lowest global index perturbed most: every tangent
-plane that sees the same exact coordinates makes the same choice.
+map, ``|x|^2 + eps^(index)``, with the lowest global index perturbed most
+(:func:`scanmesh.predicates.incircle_keyed_xy`): every tangent plane that sees the same
+exact coordinates makes the same choice.
 
 Gopi's filters: a neighbour is ignored when its normal differs from ``p``'s by more
 than ``max_normal_angle`` degrees (the other side of a thin sheet) or when it lies more
@@ -49,7 +50,7 @@ from scipy.spatial import cKDTree
 
 from scanmesh.geometry import index_dtype, real_points
 from scanmesh.grid_neighbours import PointIndex
-from scanmesh.predicates import incircle_xy, orient2d_xy
+from scanmesh.predicates import incircle_keyed_xy, orient2d_xy
 from scanmesh.reconstruction.repair import longest_edges_squared
 from scanmesh.row_threads import query_workers, rows_worth_splitting, split_rows
 from scanmesh.tie_order import stable_argsort
@@ -59,7 +60,6 @@ from scanmesh.tie_order import stable_argsort
 # 4.79 and 0 / 26 / 114 (measured 2026-12-15; 70 left a 52-edge hole on the horse)
 MAX_NORMAL_ANGLE = 90.0
 _HASH = 0x5851F42D4C957F2D  # odd 63-bit multiplier (Knuth's MMIX LCG) for the edge hash
-_DONE = np.iinfo(np.int64).max
 _REFINE_NEIGHBOURS = 7  # a gap point and its 6 nearest get new rings in the refinement pass
 
 
@@ -294,46 +294,6 @@ def delaunay_rings(points, normals, rows, nbr, radius=None, *, cos_normal: float
 
 
 @njit(cache=True, inline="always")
-def _incircle_sos(ax, ay, bx, by, cx, cy, dx, dy, ga, gb, gc, gd):
-    """Sign of ``incircle(a, b, c, d)`` with lifts ``|x|^2 + eps^(g)``: the lowest global index
-    decides a tie (:func:`_incircle_tie`)."""
-    det = incircle_xy(ax, ay, bx, by, cx, cy, dx, dy)
-    if det != 0.0:
-        return det
-    return _incircle_tie(ax, ay, bx, by, cx, cy, dx, dy, ga, gb, gc, gd)
-
-
-@njit(cache=True)
-def _incircle_tie(ax, ay, bx, by, cx, cy, dx, dy, ga, gb, gc, gd):
-    """The sign a cocircular ``a, b, c, d`` take from the cofactor of the lowest global
-    index's lift in the 4x4 lifted determinant. Out of line: ties are rare, and inlined
-    its four orientation tests would be compiled into every call site again."""
-    # rows a, b, c, d of det[x, y, x^2+y^2, 1]; raising row r's lift adds (-1)^r minor_r
-    order = np.empty(4, np.int64)
-    order[0] = ga
-    order[1] = gb
-    order[2] = gc
-    order[3] = gd
-    for _ in range(4):
-        best = 0
-        for r in range(1, 4):
-            if order[r] < order[best]:
-                best = r
-        if best == 0:
-            m = orient2d_xy(bx, by, cx, cy, dx, dy)
-        elif best == 1:
-            m = -orient2d_xy(ax, ay, cx, cy, dx, dy)
-        elif best == 2:
-            m = orient2d_xy(ax, ay, bx, by, dx, dy)
-        else:
-            m = -orient2d_xy(ax, ay, bx, by, cx, cy)
-        if m != 0.0:
-            return m
-        order[best] = _DONE
-    return 0.0
-
-
-@njit(cache=True, inline="always")
 def _before(ax, ay, bx, by):
     """Strict counter-clockwise angular order about the origin, starting at the +x axis."""
     ha = 0 if (ay > 0.0 or (ay == 0.0 and ax > 0.0)) else 1
@@ -459,7 +419,7 @@ def _ring(
         while stable < alive and alive > 3:
             a = prv[cur]
             c = nxt[cur]
-            if orient2d_xy(0.0, 0.0, xs[a], ys[a], xs[c], ys[c]) > 0.0 and _incircle_sos(
+            if orient2d_xy(0.0, 0.0, xs[a], ys[a], xs[c], ys[c]) > 0.0 and incircle_keyed_xy(
                 xs[a], ys[a], xs[cur], ys[cur], xs[c], ys[c], 0.0, 0.0, gid[a], gid[cur], gid[c], i
             ) <= 0.0:
                 nxt[a] = c
@@ -481,7 +441,7 @@ def _ring(
         while cur >= 0 and nxt[cur] >= 0:
             a = prv[cur]
             c = nxt[cur]
-            if _incircle_sos(xs[a], ys[a], xs[cur], ys[cur], xs[c], ys[c], 0.0, 0.0, gid[a], gid[cur], gid[c], i) <= 0.0:
+            if incircle_keyed_xy(xs[a], ys[a], xs[cur], ys[cur], xs[c], ys[c], 0.0, 0.0, gid[a], gid[cur], gid[c], i) <= 0.0:
                 nxt[a] = c
                 prv[c] = a
                 alive -= 1
