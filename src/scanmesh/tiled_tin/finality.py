@@ -118,32 +118,6 @@ def _unknown(cell, count, box, known):
 
 
 @njit(cache=True)
-def _mark_disc(cx, cy, r, axis, left, right, leaf_cell, rect, box, count, known, need, stack, pieces):
-    """Widen ``need`` of every cell whose unknown part the disc meets; whether there was one."""
-    stack[0] = 0
-    top = 1
-    hit = False
-    while top > 0:
-        top -= 1
-        node = stack[top]
-        if not _disc_meets(cx, cy, r, rect[node, 0], rect[node, 1], rect[node, 2], rect[node, 3]):
-            continue
-        if axis[node] >= 0:
-            stack[top] = left[node]
-            stack[top + 1] = right[node]
-            top += 2
-            continue
-        cell = leaf_cell[node]
-        if not _unknown(cell, count, box, known):
-            continue
-        for p in range(_pieces(box[cell], known[cell], pieces)):
-            if _disc_meets(cx, cy, r, pieces[p, 0], pieces[p, 1], pieces[p, 2], pieces[p, 3]):
-                _need_disc(cx, cy, r, pieces[p], need, cell)
-                hit = True
-    return hit
-
-
-@njit(cache=True)
 def _side(ax, ay, bx, by, x0, y0, x1, y1):
     """(least, greatest) orientation sign of the rectangle's corners against the line a -> b."""
     lo, hi = 1, -1
@@ -168,15 +142,26 @@ def _edge_open(ax, ay, bx, by, x0, y0, x1, y1):
     return not (max(x0, min(ax, bx)) > min(x1, max(ax, bx)) or max(y0, min(ay, by)) > min(y1, max(ay, by)))
 
 
+@njit(cache=True, inline="always")
+def _meets(edge, q0, q1, q2, q3, x0, y0, x1, y1):
+    """Whether the closed rectangle meets the disc (q0, q1) radius q2, or, with ``edge``, may hold
+    a point against the hull edge (q0, q1) -> (q2, q3)."""
+    if edge:
+        return _edge_open(q0, q1, q2, q3, x0, y0, x1, y1)
+    return _disc_meets(q0, q1, q2, x0, y0, x1, y1)
+
+
 @njit(cache=True)
-def _mark_edge(ax, ay, bx, by, axis, left, right, leaf_cell, rect, box, count, known, need, stack, pieces):
+def _mark(edge, q0, q1, q2, q3, axis, left, right, leaf_cell, rect, box, count, known, need, stack, pieces):
+    """Widen ``need`` of every cell whose unknown part the disc or hull edge (see :func:`_meets`)
+    meets: by the box of the disc's part in it, or the whole part for an edge. Whether there was one."""
     stack[0] = 0
     top = 1
     hit = False
     while top > 0:
         top -= 1
         node = stack[top]
-        if not _edge_open(ax, ay, bx, by, rect[node, 0], rect[node, 1], rect[node, 2], rect[node, 3]):
+        if not _meets(edge, q0, q1, q2, q3, rect[node, 0], rect[node, 1], rect[node, 2], rect[node, 3]):
             continue
         if axis[node] >= 0:
             stack[top] = left[node]
@@ -187,8 +172,11 @@ def _mark_edge(ax, ay, bx, by, axis, left, right, leaf_cell, rect, box, count, k
         if not _unknown(cell, count, box, known):
             continue
         for p in range(_pieces(box[cell], known[cell], pieces)):
-            if _edge_open(ax, ay, bx, by, pieces[p, 0], pieces[p, 1], pieces[p, 2], pieces[p, 3]):
-                _widen(need, cell, pieces[p, 0], pieces[p, 1], pieces[p, 2], pieces[p, 3])
+            if _meets(edge, q0, q1, q2, q3, pieces[p, 0], pieces[p, 1], pieces[p, 2], pieces[p, 3]):
+                if edge:
+                    _widen(need, cell, pieces[p, 0], pieces[p, 1], pieces[p, 2], pieces[p, 3])
+                else:
+                    _need_disc(q0, q1, q2, pieces[p], need, cell)
                 hit = True
     return hit
 
@@ -212,14 +200,14 @@ def unfinished(X, Y, T, hull, own, axis, left, right, leaf_cell, rect, box, coun
         cx, cy, r = _disc(X, Y, a, b, c)
         if cx - r >= H[0] and cx + r <= H[2] and cy - r >= H[1] and cy + r <= H[3]:
             continue
-        if _mark_disc(cx, cy, r, axis, left, right, leaf_cell, rect, box, count, known, need, stack, pieces):
+        if _mark(False, cx, cy, r, 0.0, axis, left, right, leaf_cell, rect, box, count, known, need, stack, pieces):
             bad += 1
             for v in (a, b, c):
                 bad_vertex[v] |= own[v]
     k = hull.shape[0]
     for i in range(k):
         a, b = hull[i], hull[(i + 1) % k]
-        if (own[a] or own[b]) and _mark_edge(X[a], Y[a], X[b], Y[b], axis, left, right, leaf_cell, rect, box, count, known, need, stack, pieces):
+        if (own[a] or own[b]) and _mark(True, X[a], Y[a], X[b], Y[b], axis, left, right, leaf_cell, rect, box, count, known, need, stack, pieces):
             bad += 1
             bad_vertex[a] |= own[a]
             bad_vertex[b] |= own[b]

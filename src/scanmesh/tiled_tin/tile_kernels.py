@@ -6,18 +6,24 @@ import numpy as np
 from numba import njit
 
 
+@njit(cache=True, inline="always")
+def _lowest(T, ids, t):
+    """Which corner (0, 1, 2) of triangle ``t`` has the lowest id."""
+    k = 0
+    if ids[T[t, 1]] < ids[T[t, k]]:
+        k = 1
+    if ids[T[t, 2]] < ids[T[t, k]]:
+        k = 2
+    return k
+
+
 @njit(cache=True)
 def owned(T, ids, own):
     """(m,) bool: the rows of ``T (m, 3)`` (local vertices with global ``ids (n,)``) whose lowest-id vertex is ``own``."""
     m = T.shape[0]
     out = np.empty(m, np.bool_)
     for t in range(m):
-        k = 0
-        if ids[T[t, 1]] < ids[T[t, k]]:
-            k = 1
-        if ids[T[t, 2]] < ids[T[t, k]]:
-            k = 2
-        out[t] = own[T[t, k]]
+        out[t] = own[T[t, _lowest(T, ids, t)]]
     return out
 
 
@@ -28,11 +34,7 @@ def canonical(F, ids):
     f = F.shape[0]
     out = np.empty((f, 3), np.int64)
     for t in range(f):
-        k = 0
-        if ids[F[t, 1]] < ids[F[t, k]]:
-            k = 1
-        if ids[F[t, 2]] < ids[F[t, k]]:
-            k = 2
+        k = _lowest(F, ids, t)
         for j in range(3):
             out[t, j] = F[t, (k + j) % 3]
     key = np.empty(f, np.int64)
@@ -62,21 +64,6 @@ def touching(T, flag):
     out = np.empty(m, np.bool_)
     for t in range(m):
         out[t] = flag[T[t, 0]] or flag[T[t, 1]] or flag[T[t, 2]]
-    return out
-
-
-@njit(cache=True)
-def lowest_flagged(T, ids, among, flag):
-    """(m,) bool: the rows of ``T (m, 3)`` whose lowest-id vertex where ``among`` is set has ``flag`` set."""
-    m = T.shape[0]
-    out = np.zeros(m, np.bool_)
-    for t in range(m):
-        best = -1
-        for j in range(3):
-            v = T[t, j]
-            if among[v] and (best < 0 or ids[v] < ids[best]):
-                best = v
-        out[t] = best >= 0 and flag[best]
     return out
 
 
