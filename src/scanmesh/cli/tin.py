@@ -11,7 +11,7 @@ def add_arguments(parser) -> None:
     parser.add_argument("--scheduler", metavar="ADDR", help="a running Dask scheduler (tcp://host:8786); default: a local cluster")
     parser.add_argument("--workers", type=int, metavar="N", help="worker processes of the local cluster (default: one per core)")
     parser.add_argument("--memory-limit", default="1GB", metavar="SIZE", help="memory limit of each local worker (default 1GB)")
-    parser.add_argument("--tile", type=_points, metavar="POINTS", help="target points per tile (default: a 16th of the input, 65,536 to 1,048,576)")
+    parser.add_argument("--tile", type=_points, metavar="POINTS", help="target points per tile (default: a 16th of the input, 65,536 to 524,288)")
     parser.add_argument("--dem", type=float, metavar="CELL", help="also write OUT/dem.tif: the TIN rasterised with square cells of CELL (input units)")
     parser.add_argument("--merge", metavar="PLY", help="also stream every point and triangle into one PLY")
 

@@ -44,7 +44,7 @@ def open_client(client=None, *, scheduler: str | None = None, workers: int | Non
     if n < 1:
         raise ScanmeshError(f"--workers must be at least 1, got {n}")
     cluster = dd.LocalCluster(
-        n_workers=n, threads_per_worker=1, memory_limit=memory_limit, processes=True, dashboard_address=":0", silence_logs=logging.ERROR
+        n_workers=n, threads_per_worker=1, memory_limit=memory_limit, processes=True, dashboard_address=":0", silence_logs=logging.CRITICAL
     )
     with cluster, dd.Client(cluster) as made:
         yield made

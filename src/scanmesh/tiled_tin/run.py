@@ -32,13 +32,13 @@ from .spill import cell_table, plan_ranges, sample_range, spill_range, survey_hu
 from .tile_files import INDEX_NAME, tile_name, write_index
 from .tile_task import triangulate_tile
 
-DEFAULT_TILE_MAX = 1 << 20
+DEFAULT_TILE_MAX = 1 << 19
 DEFAULT_TILE_MIN = 1 << 16
 SAMPLES_PER_CELL = 32
 
 
 def default_tile(points: int) -> int:
-    """Target points per tile: a sixteenth of the survey, clamped to 2^16 .. 2^20 — a function
+    """Target points per tile: a sixteenth of the survey, clamped to 2^16 .. 2^19 — a function
     of the input alone, so the output does not depend on the cluster."""
     return int(min(max(points // 16, DEFAULT_TILE_MIN), DEFAULT_TILE_MAX))
 
