@@ -14,7 +14,8 @@ Index (``index.json``): ``format``, ``version``, counts (``points``, ``distinct`
 ``triangles``), ``crs`` (WKT or null), ``bounds`` [xmin, ymin, xmax, ymax], ``inputs``
 and ``tiles`` — per tile its ``file``, ``region`` (the rectangle whose points it owns),
 ``bounds`` (of its triangles), ``vertices``, ``triangles`` and ``spacing`` (the median
-edge length of its triangles, metres).
+horizontal edge length of its triangles, each shared edge counted twice, the upper of the
+two middle lengths when their number is even; metres).
 """
 
 from __future__ import annotations

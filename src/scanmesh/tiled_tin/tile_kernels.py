@@ -28,32 +28,32 @@ def owned(T, ids, own):
 
 
 @njit(cache=True)
-def canonical(F, ids):
-    """The triangles ``F (f, 3)`` (rows of points with global ``ids``), each rotated to start at
-    its lowest id (orientation kept), sorted by their ids: (f, 3) int64 rows."""
+def canonical(F, V):
+    """The triangles ``F (f, 3)`` over vertices ``0 .. V - 1`` numbered in the order wanted,
+    each rotated to start at its lowest vertex (orientation kept), rows sorted: (f, 3) int64.
+    A counting sort on the first vertex, then an insertion sort within each run (a vertex
+    starts a few triangles): O(f + V), where a comparison sort of the rows cost 5x more."""
     f = F.shape[0]
+    start = np.zeros(V + 1, np.int64)
+    for t in range(f):
+        start[min(F[t, 0], F[t, 1], F[t, 2]) + 1] += 1
+    for v in range(V):
+        start[v + 1] += start[v]
+    fill = start[:V].copy()
     out = np.empty((f, 3), np.int64)
     for t in range(f):
-        k = _lowest(F, ids, t)
-        for j in range(3):
-            out[t, j] = F[t, (k + j) % 3]
-    key = np.empty(f, np.int64)
-    for t in range(f):
-        key[t] = ids[out[t, 0]]
-    out = out[np.argsort(key)]
-    i = 0
-    while i < f:  # within each run of one first vertex (a few triangles), order by the other two
-        j = i + 1
-        while j < f and out[j, 0] == out[i, 0]:
-            j += 1
-        for p in range(i + 1, j):
-            a, b = out[p, 1], out[p, 2]
-            q = p - 1
-            while q >= i and (ids[out[q, 1]] > ids[a] or (ids[out[q, 1]] == ids[a] and ids[out[q, 2]] > ids[b])):
-                out[q + 1, 1], out[q + 1, 2] = out[q, 1], out[q, 2]
-                q -= 1
-            out[q + 1, 1], out[q + 1, 2] = a, b
-        i = j
+        a, b, c = F[t, 0], F[t, 1], F[t, 2]
+        if b < a and b < c:
+            a, b, c = b, c, a
+        elif c < a and c < b:
+            a, b, c = c, a, b
+        row = fill[a]
+        fill[a] += 1
+        p = row - 1
+        while p >= start[a] and (out[p, 1] > b or (out[p, 1] == b and out[p, 2] > c)):
+            out[p + 1, 0], out[p + 1, 1], out[p + 1, 2] = out[p, 0], out[p, 1], out[p, 2]
+            p -= 1
+        out[p + 1, 0], out[p + 1, 1], out[p + 1, 2] = a, b, c
     return out
 
 
@@ -68,12 +68,24 @@ def touching(T, flag):
 
 
 @njit(cache=True)
-def edge_lengths(xyz, faces):
-    """(3f,) float64 horizontal lengths of the edges of ``faces (f, 3)`` over ``xyz (v, 3)`` (shared edges twice)."""
+def squared_edge_lengths(xyz, faces):
+    """(3f,) float64 squared horizontal lengths of the edges of ``faces (f, 3)`` over ``xyz (v, 3)`` (shared edges twice)."""
     f = faces.shape[0]
     out = np.empty(3 * f)
     for t in range(f):
         for j in range(3):
             a, b = faces[t, j], faces[t, (j + 1) % 3]
-            out[3 * t + j] = np.hypot(xyz[a, 0] - xyz[b, 0], xyz[a, 1] - xyz[b, 1])
+            dx, dy = xyz[a, 0] - xyz[b, 0], xyz[a, 1] - xyz[b, 1]
+            out[3 * t + j] = dx * dx + dy * dy
+    return out
+
+
+@njit(cache=True)
+def in_boxes(x, y, slot, boxes):
+    """(n,) bool: whether point ``(x[i], y[i])`` lies in the closed box ``boxes[slot[i]]`` (rows ``x0, y0, x1, y1``)."""
+    n = x.shape[0]
+    out = np.empty(n, np.bool_)
+    for i in range(n):
+        b = slot[i]
+        out[i] = boxes[b, 0] <= x[i] <= boxes[b, 2] and boxes[b, 1] <= y[i] <= boxes[b, 3]
     return out

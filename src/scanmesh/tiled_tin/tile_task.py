@@ -5,8 +5,9 @@ it within a margin of :data:`HALO_SPACINGS` times its mean spacing (the box ``H`
 triangulates them with the exact in-core engine and asks
 :func:`~scanmesh.tiled_tin.finality.unfinished` which triangles and hull edges touching its
 points are not yet final, and which parts of which cells could hold a point against them.
-Those triangles' own points are *redone*: it loads what they need and triangulates the
-points in a box around them again, until everything touching them is final. It writes the
+Those triangles' own points are *redone*: it loads what they need and triangulates again
+the points of a box per cell around them — a band along the tile's edge, the far shore of
+a lake — until everything touching them is final. It writes the
 triangles it *owns* — those whose lowest-id vertex is one of its points — so each triangle
 of the survey is written by exactly one tile, in a canonical order (each triangle starting
 at its lowest id, counter-clockwise; rows sorted).
@@ -22,15 +23,10 @@ from ..errors import DegenerateInputError
 from .finality import unfinished
 from .spill import read_cells
 from .tile_files import write_tile
-from .tile_kernels import canonical, edge_lengths, owned, touching
+from .tile_kernels import canonical, in_boxes, owned, squared_edge_lengths, touching
 
 HALO_SPACINGS = 4.0
 _EMPTY = np.array([np.inf, np.inf, -np.inf, -np.inf])
-
-
-def _inside(records: np.ndarray, box: np.ndarray) -> np.ndarray:
-    x, y = records["x"], records["y"]
-    return (x >= box[0]) & (x <= box[2]) & (y >= box[1]) & (y <= box[3])
 
 
 def _spacing(rect: np.ndarray, points: int) -> float:
@@ -41,23 +37,25 @@ def _spacing(rect: np.ndarray, points: int) -> float:
     return float(np.hypot(w, h) / max(np.sqrt(points), 1.0)) or 1.0
 
 
-def _clip(known: np.ndarray, box: np.ndarray) -> np.ndarray:
-    """Each row of ``known (c, 4)`` cut to ``box``: what is known of the points inside ``box``."""
-    return np.column_stack([np.maximum(known[:, :2], box[:2]), np.minimum(known[:, 2:], box[2:])])
+def _clip(known: np.ndarray, boxes: np.ndarray) -> np.ndarray:
+    """Each row of ``known (c, 4)`` cut to the same row of ``boxes (c, 4)``: what is known of the points inside them."""
+    return np.column_stack([np.maximum(known[:, :2], boxes[:, :2]), np.minimum(known[:, 2:], boxes[:, 2:])])
 
 
 class _Loaded:
-    """The points a tile has loaded, in the order loaded (their rows never change), and each
-    cell's known box (see :mod:`scanmesh.tiled_tin.finality`)."""
+    """The points a tile has loaded, in the order loaded (their rows never change), the cell
+    of each, and each cell's known box (see :mod:`scanmesh.tiled_tin.finality`)."""
 
     def __init__(self, layout, table, spill: str) -> None:
         self.layout, self.table, self.spill = layout, table, spill
         self.known = np.tile(_EMPTY, (layout.cells, 1))
         self.parts: list[np.ndarray] = []
+        self.cells: list[np.ndarray] = []
 
     def add(self, records: np.ndarray) -> None:
         """Add points whose cells' known boxes do not say so (the survey's hull points)."""
         self.parts.append(records)
+        self.cells.append(self.layout.cells_of(np.column_stack([records["x"], records["y"]])))
 
     def load(self, cells: np.ndarray, boxes: np.ndarray) -> bool:
         """Make ``boxes (k, 4)`` (widened to boxes holding the old ones) the known boxes of ``cells``,
@@ -70,10 +68,9 @@ class _Loaded:
         records, cell = read_cells(self.spill, self.table, cells)
         slot = np.searchsorted(cells, cell)
         x, y = records["x"], records["y"]
-        o, w = old[slot], new[slot]
-        fresh = (x >= w[:, 0]) & (x <= w[:, 2]) & (y >= w[:, 1]) & (y <= w[:, 3])
-        fresh &= ~((x >= o[:, 0]) & (x <= o[:, 2]) & (y >= o[:, 1]) & (y <= o[:, 3]))
+        fresh = in_boxes(x, y, slot, new) & ~in_boxes(x, y, slot, old)
         self.parts.append(records[fresh])
+        self.cells.append(cell[fresh])
         self.known[cells] = new
         return True
 
@@ -90,12 +87,34 @@ class _Loaded:
 
     def missing(self, records: np.ndarray) -> np.ndarray:
         """The rows of ``records`` not loaded yet (outside their cell's known box)."""
-        k = self.known[self.layout.cells_of(np.column_stack([records["x"], records["y"]]))]
-        x, y = records["x"], records["y"]
-        return records[~((x >= k[:, 0]) & (x <= k[:, 2]) & (y >= k[:, 1]) & (y <= k[:, 3]))]
+        cell = self.layout.cells_of(np.column_stack([records["x"], records["y"]]))
+        return records[~in_boxes(records["x"], records["y"], cell, self.known)]
 
-    def all(self) -> np.ndarray:
-        return np.concatenate(self.parts)
+    def all(self) -> tuple[np.ndarray, np.ndarray]:
+        """The records loaded and the cell of each."""
+        return np.concatenate(self.parts), np.concatenate(self.cells)
+
+
+def _around(layout, pts: np.ndarray, cell: np.ndarray, margin: float) -> np.ndarray:
+    """(c, 4) per cell, the box of its part of the points ``pts`` (records in cells ``cell``)
+    widened by ``margin``: the bounding box of each cell's points, widened, is added to every
+    cell it meets. Empty boxes (``x0 > x1``) for the cells it does not reach."""
+    boxes = np.tile(_EMPTY, (layout.cells, 1))
+    order = np.argsort(cell, kind="stable")
+    present, starts = np.unique(cell[order], return_index=True)
+    x, y = pts["x"][order], pts["y"][order]
+    low_x, low_y = np.minimum.reduceat(x, starts), np.minimum.reduceat(y, starts)
+    high_x, high_y = np.maximum.reduceat(x, starts), np.maximum.reduceat(y, starts)
+    for k in range(len(present)):
+        g = np.array([low_x[k] - margin, low_y[k] - margin, high_x[k] + margin, high_y[k] + margin])
+        _union(boxes, layout.cells_in_box(g), g[None, :])
+    return boxes
+
+
+def _union(boxes: np.ndarray, cells: np.ndarray, add: np.ndarray) -> None:
+    """Widen ``boxes[cells]`` to hold ``add (k, 4)`` too (one box, or one per cell)."""
+    b = boxes[cells]
+    boxes[cells] = np.column_stack([np.minimum(b[:, :2], add[:, :2]), np.maximum(b[:, 2:], add[:, 2:])])
 
 
 def _finality(layout, table, pts, tri, own, H, known):
@@ -132,7 +151,7 @@ def triangulate_tile(tile: int, layout, table, hull: np.ndarray, spill: str, out
         ring = layout.cells_in_box(H)
         ring = ring[table.count[ring] > 0]
         loaded.load(ring, np.tile(H, (len(ring), 1)))
-        pts = loaded.all()
+        pts, _ = loaded.all()
         rounds += 1
         try:
             tri = delaunay(np.column_stack([pts["x"], pts["y"]]))
@@ -148,21 +167,28 @@ def triangulate_tile(tile: int, layout, table, hull: np.ndarray, spill: str, out
     T = tri.triangles
     faces = [T[owned(T, pts["id"], is_own) & ~touching(T, redo)]]
     if bad:
-        sel = pts[redo]
-        box = np.array([sel["x"].min() - margin, sel["y"].min() - margin, sel["x"].max() + margin, sel["y"].max() + margin])
+        # Redo the stars of the ``redo`` points: triangulate the loaded points of a box per
+        # cell around them (and the survey's hull), widening each box by what the points
+        # outside it would need, until everything touching them is final.
+        hull_row = np.zeros(hull_rows, np.bool_)
+        hull_row[:own] = np.isin(pts["id"][:own], hull["id"])
+        hull_row[own:] = True
+        pts, cell = loaded.all()
+        boxes = _around(layout, pts[redo], cell[redo], margin)
+        widen = np.array([-margin, -margin, margin, margin])
         while bad:
             loaded.grow(need)
-            wider = np.concatenate([np.minimum(box[:2], need[:, :2].min(axis=0)), np.maximum(box[2:], need[:, 2:].max(axis=0))])
-            # a need that only touches the box's edge (a disc grazing it) widens it by a margin
-            box = wider if (wider != box).any() else box + np.array([-margin, -margin, margin, margin])
-            pts = loaded.all()
-            row = np.arange(len(pts))
-            rows = np.flatnonzero(_inside(pts, box) | ((row >= own) & (row < hull_rows)))
+            asked = np.flatnonzero(need[:, 0] <= need[:, 2])
+            _union(boxes, asked, need[asked] + widen)
+            pts, cell = loaded.all()
+            keep = in_boxes(pts["x"], pts["y"], cell, boxes)
+            keep[:hull_rows] |= hull_row
+            rows = np.flatnonzero(keep)
             rounds += 1
             tri = delaunay(np.column_stack([pts["x"][rows], pts["y"][rows]]))
             flag = np.zeros(len(rows), np.bool_)
-            flag[np.searchsorted(rows, np.flatnonzero(redo))] = True  # redo rows are own rows, all in ``rows``
-            bad, need, _ = _finality(layout, table, pts[rows], tri, flag, _clip(H[None, :], box)[0], _clip(loaded.known, box))
+            flag[np.searchsorted(rows, np.flatnonzero(redo))] = True  # each redo point is in its cell's box
+            bad, need, _ = _finality(layout, table, pts[rows], tri, flag, _EMPTY, _clip(loaded.known, boxes))
         T = tri.triangles
         faces.append(rows[T[owned(T, pts["id"][rows], rows < own) & touching(T, flag)]])
     entry = _write(np.concatenate(faces), pts, out_path, points)
@@ -181,18 +207,19 @@ def triangulate_tile(tile: int, layout, table, hull: np.ndarray, spill: str, out
 def _write(F: np.ndarray, pts: np.ndarray, out_path: str, points: int) -> dict:
     """Write the tile file of the triangles ``F (f, 3)`` (rows of ``pts``)."""
     ids = pts["id"]
-    F = canonical(F, ids)
     flag = np.zeros(len(pts), np.bool_)
     flag[F.reshape(-1)] = True
     used = np.flatnonzero(flag)
     used = used[np.argsort(ids[used])]  # distinct ids: the rows of a duplicate id were merged, only one is used
     rank = np.empty(len(pts), np.int64)
     rank[used] = np.arange(len(used))
-    faces = rank[F]
+    faces = canonical(rank[F], len(used))
     xyz = np.column_stack([pts["x"][used], pts["y"][used], pts["z"][used]])
     write_tile(out_path, ids[used], xyz, faces, points)
     if len(faces):
-        spacing = float(np.median(edge_lengths(xyz, faces)))
+        squared = squared_edge_lengths(xyz, faces)
+        middle = len(squared) // 2
+        spacing = float(np.sqrt(np.partition(squared, middle)[middle]))
         bounds = [float(xyz[:, 0].min()), float(xyz[:, 1].min()), float(xyz[:, 0].max()), float(xyz[:, 1].max())]
     else:
         spacing, bounds = 0.0, [0.0, 0.0, 0.0, 0.0]
