@@ -26,7 +26,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from ..predicates import orient2d_xy
+from ..predicates import incircle_perturbed_xy, orient2d_xy
 
 _EPS = 2.0**-53
 _STACK = 256  # deeper than any k-d tree built from a sample (at most ~64 levels)
@@ -212,3 +212,60 @@ def unfinished(X, Y, T, hull, own, axis, left, right, leaf_cell, rect, box, coun
             bad_vertex[a] |= own[a]
             bad_vertex[b] |= own[b]
     return bad
+
+
+@njit(cache=True)
+def discs(X, Y, T, flag):
+    """The triangles of ``T (m, 3)`` touching a ``flag``-ged vertex, and their conservative
+    circumdiscs (:func:`_disc`): ``(rows (s,) int64, cx, cy, r (s,) float64)``, r inf if unbounded."""
+    m = T.shape[0]
+    rows = np.empty(m, np.int64)
+    cx, cy, r = np.empty(m), np.empty(m), np.empty(m)
+    s = 0
+    for t in range(m):
+        a, b, c = T[t, 0], T[t, 1], T[t, 2]
+        if flag[a] or flag[b] or flag[c]:
+            rows[s] = t
+            cx[s], cy[s], r[s] = _disc(X, Y, a, b, c)
+            s += 1
+    return rows[:s], cx[:s], cy[:s], r[:s]
+
+
+@njit(cache=True)
+def near_conflicts(X, Y, T, rows, r, PX, PY, in_set, near, dist):
+    """For each triangle ``T[rows[i]]`` (counter-clockwise, over points ``X, Y`` of a subset of
+    the loaded points ``PX, PY``; ``in_set`` marks the loaded points of the subset) with
+    conservative radius ``r[i]``, given the ``k`` loaded points ``near (s, k)`` nearest its
+    disc's centre at ``dist (s, k)`` (ascending): ``(conflict (s, k) bool, open (s,) bool)``,
+    which of them lie strictly inside its circle (the symbolic perturbation deciding ties)
+    and whether the k do not decide that no other loaded point does (the k-th is within
+    ``r``, or the disc is unbounded). Points of the subset never lie inside: the triangle is
+    Delaunay in the subset."""
+    s, k = near.shape
+    conflict = np.zeros((s, k), np.bool_)
+    undecided = np.zeros(s, np.bool_)
+    for i in range(s):
+        a, b, c = T[rows[i], 0], T[rows[i], 1], T[rows[i], 2]
+        undecided[i] = r[i] == np.inf or dist[i, k - 1] <= r[i]
+        if r[i] == np.inf:
+            continue
+        for j in range(k):
+            if dist[i, j] > r[i]:
+                break
+            q = near[i, j]
+            if not in_set[q]:
+                conflict[i, j] = incircle_perturbed_xy(X[a], Y[a], X[b], Y[b], X[c], Y[c], PX[q], PY[q]) > 0.0
+    return conflict, undecided
+
+
+@njit(cache=True)
+def conflict_among(X, Y, a, b, c, PX, PY, candidates, cx, cy):
+    """Of the loaded points ``candidates (q,)``, the one strictly inside the circle of the
+    counter-clockwise triangle (a, b, c) nearest ``(cx, cy)``; -1 if none."""
+    best, best_d = -1, np.inf
+    for q in candidates:
+        if incircle_perturbed_xy(X[a], Y[a], X[b], Y[b], X[c], Y[c], PX[q], PY[q]) > 0.0:
+            d = (PX[q] - cx) ** 2 + (PY[q] - cy) ** 2
+            if d < best_d:
+                best, best_d = q, d
+    return best

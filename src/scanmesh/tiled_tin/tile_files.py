@@ -8,7 +8,8 @@ Tile file (``tile_NNNNN.ply``, binary little-endian)::
 The vertices are the distinct input points the tile's triangles use, in increasing global
 id (the point's position in the input, counted across the input files in their order);
 they may include points of neighbouring tiles. The faces are the tile's triangles,
-counter-clockwise seen from +z, each written by exactly one tile.
+counter-clockwise seen from +z and starting at their lowest-id vertex, each written by
+exactly one tile.
 
 Index (``index.json``): ``format``, ``version``, counts (``points``, ``distinct``,
 ``triangles``), ``crs`` (WKT or null), ``bounds`` [xmin, ymin, xmax, ymax], ``inputs``

@@ -1,4 +1,4 @@
-"""Numba kernels of a tile's output: which triangles it owns, their canonical order, their edge lengths."""
+"""Numba kernels of a tile's output: which triangles it owns, each starting at its lowest vertex, their edge lengths."""
 
 from __future__ import annotations
 
@@ -28,18 +28,9 @@ def owned(T, ids, own):
 
 
 @njit(cache=True)
-def canonical(F, V):
-    """The triangles ``F (f, 3)`` over vertices ``0 .. V - 1`` numbered in the order wanted,
-    each rotated to start at its lowest vertex (orientation kept), rows sorted: (f, 3) int64.
-    A counting sort on the first vertex, then an insertion sort within each run (a vertex
-    starts a few triangles): O(f + V), where a comparison sort of the rows cost 5x more."""
+def rotated(F):
+    """The triangles ``F (f, 3)`` each rotated to start at its lowest vertex, orientation kept: (f, 3) int64."""
     f = F.shape[0]
-    start = np.zeros(V + 1, np.int64)
-    for t in range(f):
-        start[min(F[t, 0], F[t, 1], F[t, 2]) + 1] += 1
-    for v in range(V):
-        start[v + 1] += start[v]
-    fill = start[:V].copy()
     out = np.empty((f, 3), np.int64)
     for t in range(f):
         a, b, c = F[t, 0], F[t, 1], F[t, 2]
@@ -47,13 +38,7 @@ def canonical(F, V):
             a, b, c = b, c, a
         elif c < a and c < b:
             a, b, c = c, a, b
-        row = fill[a]
-        fill[a] += 1
-        p = row - 1
-        while p >= start[a] and (out[p, 1] > b or (out[p, 1] == b and out[p, 2] > c)):
-            out[p + 1, 0], out[p + 1, 1], out[p + 1, 2] = out[p, 0], out[p, 1], out[p, 2]
-            p -= 1
-        out[p + 1, 0], out[p + 1, 1], out[p + 1, 2] = a, b, c
+        out[t, 0], out[t, 1], out[t, 2] = a, b, c
     return out
 
 

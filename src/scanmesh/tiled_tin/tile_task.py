@@ -9,8 +9,8 @@ Those triangles' own points are *redone*: it loads what they need and triangulat
 the points of a box per cell around them — a band along the tile's edge, the far shore of
 a lake — until everything touching them is final. It writes the
 triangles it *owns* — those whose lowest-id vertex is one of its points — so each triangle
-of the survey is written by exactly one tile, in a canonical order (each triangle starting
-at its lowest id, counter-clockwise; rows sorted).
+of the survey is written by exactly one tile, each triangle starting at its lowest id,
+counter-clockwise, in the order the tile found them (a function of the input alone).
 """
 
 from __future__ import annotations
@@ -20,10 +20,10 @@ import time
 import numpy as np
 
 from ..errors import DegenerateInputError
-from .finality import unfinished
-from .spill import read_cells
+from .finality import conflict_among, discs, near_conflicts, unfinished
+from .spill import RECORD, read_cells
 from .tile_files import write_tile
-from .tile_kernels import canonical, in_boxes, owned, squared_edge_lengths, touching
+from .tile_kernels import in_boxes, owned, rotated, squared_edge_lengths, touching
 
 HALO_SPACINGS = 4.0
 _EMPTY = np.array([np.inf, np.inf, -np.inf, -np.inf])
@@ -37,25 +37,31 @@ def _spacing(rect: np.ndarray, points: int) -> float:
     return float(np.hypot(w, h) / max(np.sqrt(points), 1.0)) or 1.0
 
 
-def _clip(known: np.ndarray, boxes: np.ndarray) -> np.ndarray:
-    """Each row of ``known (c, 4)`` cut to the same row of ``boxes (c, 4)``: what is known of the points inside them."""
-    return np.column_stack([np.maximum(known[:, :2], boxes[:, :2]), np.minimum(known[:, 2:], boxes[:, 2:])])
-
-
 class _Loaded:
     """The points a tile has loaded, in the order loaded (their rows never change), the cell
-    of each, and each cell's known box (see :mod:`scanmesh.tiled_tin.finality`)."""
+    of each, and each cell's known box (see :mod:`scanmesh.tiled_tin.finality`). Kept in
+    buffers grown by doubling: joining the parts on every round cost a tile 10 %."""
 
     def __init__(self, layout, table, spill: str) -> None:
         self.layout, self.table, self.spill = layout, table, spill
         self.known = np.tile(_EMPTY, (layout.cells, 1))
-        self.parts: list[np.ndarray] = []
-        self.cells: list[np.ndarray] = []
+        self.records = np.empty(0, RECORD)
+        self.cell = np.empty(0, np.int64)
+        self.size = 0
+
+    def _append(self, records: np.ndarray, cell: np.ndarray) -> None:
+        end = self.size + len(records)
+        if end > len(self.records):
+            capacity = max(end, 2 * len(self.records))
+            self.records = np.concatenate([self.records[: self.size], np.empty(capacity - self.size, RECORD)])
+            self.cell = np.concatenate([self.cell[: self.size], np.empty(capacity - self.size, np.int64)])
+        self.records[self.size : end].view(np.uint8)[:] = records.view(np.uint8)  # a structured copy is 20x slower
+        self.cell[self.size : end] = cell
+        self.size = end
 
     def add(self, records: np.ndarray) -> None:
         """Add points whose cells' known boxes do not say so (the survey's hull points)."""
-        self.parts.append(records)
-        self.cells.append(self.layout.cells_of(np.column_stack([records["x"], records["y"]])))
+        self._append(records, self.layout.cells_of(np.column_stack([records["x"], records["y"]])))
 
     def load(self, cells: np.ndarray, boxes: np.ndarray) -> bool:
         """Make ``boxes (k, 4)`` (widened to boxes holding the old ones) the known boxes of ``cells``,
@@ -69,16 +75,15 @@ class _Loaded:
         slot = np.searchsorted(cells, cell)
         x, y = records["x"], records["y"]
         fresh = in_boxes(x, y, slot, new) & ~in_boxes(x, y, slot, old)
-        self.parts.append(records[fresh])
-        self.cells.append(cell[fresh])
+        self._append(records[fresh], cell[fresh])
         self.known[cells] = new
         return True
 
-    def grow(self, need: np.ndarray) -> None:
-        """Load what ``need (c, 4)`` asks for (cells whose need only touches their known box: whole)."""
+    def grow(self, need: np.ndarray) -> bool:
+        """Load what ``need (c, 4)`` asks for (cells whose need only touches their known box:
+        whole); whether any known box grew."""
         grow = np.flatnonzero(need[:, 0] <= need[:, 2])
-        if not self.load(grow, need[grow]):
-            self.load(grow, self.table.box[grow])
+        return self.load(grow, need[grow]) or self.load(grow, self.table.box[grow])
 
     def unknown_left(self) -> bool:
         box, k, count = self.table.box, self.known, self.table.count
@@ -91,8 +96,8 @@ class _Loaded:
         return records[~in_boxes(records["x"], records["y"], cell, self.known)]
 
     def all(self) -> tuple[np.ndarray, np.ndarray]:
-        """The records loaded and the cell of each."""
-        return np.concatenate(self.parts), np.concatenate(self.cells)
+        """The records loaded and the cell of each (views: later loads add rows after them)."""
+        return self.records[: self.size], self.cell[: self.size]
 
 
 def _around(layout, pts: np.ndarray, cell: np.ndarray, margin: float) -> np.ndarray:
@@ -107,26 +112,159 @@ def _around(layout, pts: np.ndarray, cell: np.ndarray, margin: float) -> np.ndar
     high_x, high_y = np.maximum.reduceat(x, starts), np.maximum.reduceat(y, starts)
     for k in range(len(present)):
         g = np.array([low_x[k] - margin, low_y[k] - margin, high_x[k] + margin, high_y[k] + margin])
-        _union(boxes, layout.cells_in_box(g), g[None, :])
+        met = layout.cells_in_box(g)
+        b = boxes[met]
+        boxes[met] = np.column_stack([np.minimum(b[:, :2], g[:2]), np.maximum(b[:, 2:], g[2:])])
     return boxes
 
 
-def _union(boxes: np.ndarray, cells: np.ndarray, add: np.ndarray) -> None:
-    """Widen ``boxes[cells]`` to hold ``add (k, 4)`` too (one box, or one per cell)."""
-    b = boxes[cells]
-    boxes[cells] = np.column_stack([np.minimum(b[:, :2], add[:, :2]), np.maximum(b[:, 2:], add[:, 2:])])
-
-
-def _finality(layout, table, pts, tri, own, H, known):
-    """``(bad, need, bad_vertex)`` of a local triangulation (see :func:`~scanmesh.tiled_tin.finality.unfinished`)."""
+def _finality(layout, table, pts, T, hull, own, H, known):
+    """``(bad, need, bad_vertex)`` of the triangles ``T`` and hull loop ``hull`` of a local
+    triangulation of ``pts`` (see :func:`~scanmesh.tiled_tin.finality.unfinished`)."""
     need = np.tile(_EMPTY, (layout.cells, 1))
     bad_vertex = np.zeros(len(pts), np.bool_)
     bad = unfinished(
-        pts["x"].copy(), pts["y"].copy(), tri.triangles, tri.hull, own,
+        pts["x"].copy(), pts["y"].copy(), T, hull, own,
         layout.axis, layout.left, layout.right, layout.leaf_cell, layout.rect,
         table.box, table.count, known, H, need, bad_vertex,
     )  # fmt: skip
     return bad, need, bad_vertex
+
+
+def _redo(layout, table, loaded, seeds, redo, need, own, hull_rows, hull, H, margin):
+    """Triangulate a subset of the loaded points until every triangle touching the ``redo``
+    points (rows of the loaded points; their records ``seeds``) is final; ``need`` is what
+    the first triangulation asked to load. Returns ``(tri, rows, flag, rounds)``: the last
+    triangulation, the loaded rows it is of, which of those are redo points, the rounds.
+
+    The subset starts as the loaded points of a box per cell around the redo points (and the
+    survey's hull). A triangle of it is final when its disc lies where every point is
+    loaded and no loaded point outside the subset is in conflict with it (inside its circle,
+    ties broken as the engine breaks them). Each round loads what discs need and adds, per
+    triangle in conflict, the conflicting point nearest its disc's centre — so a disc that
+    spans a lake to its missing far shore is cut down by the shore's points nearest it,
+    rather than by loading and triangulating all the land the disc covers.
+    """
+    from ..delaunay2d import delaunay
+
+    pts, cell = loaded.all()  # the points of the first triangulation: nothing was loaded since
+    keep = in_boxes(pts["x"], pts["y"], cell, _around(layout, seeds, cell[redo], margin))
+    keep[:own] |= np.isin(pts["id"][:own], hull["id"])
+    keep[own:hull_rows] = True
+    redo_rows = np.flatnonzero(redo)
+    tree = _Nearest()
+    rounds = 0
+    reach = margin
+    while True:
+        grew, reach = _load_near(loaded, need, H, reach)
+        if grew or tree.size == 0:
+            pts, _ = loaded.all()
+            keep = np.concatenate([keep, np.zeros(len(pts) - len(keep), np.bool_)])
+            PX, PY = pts["x"].copy(), pts["y"].copy()
+            tree.extend(PX, PY)
+        rows = np.flatnonzero(keep)
+        rounds += 1
+        X, Y = PX[rows], PY[rows]
+        tri = delaunay(np.column_stack([X, Y]))
+        flag = np.zeros(len(rows), np.bool_)
+        flag[np.searchsorted(rows, redo_rows)] = True  # each redo point is in its cell's box
+        found, clean = _conflicts(X, Y, tri.triangles, flag, PX, PY, keep, tree)
+        bad, need, _ = _finality(layout, table, pts[rows], tri.triangles[clean], tri.hull, flag, H, loaded.known)
+        keep[found] = True
+        if bad == 0 and len(found) == 0:
+            return tri, rows, flag, rounds
+
+
+class _Nearest:
+    """Nearest-point queries over points that only grow: one k-d tree per batch added (a
+    tree over all of them, rebuilt on every load, cost more than the rest of a round)."""
+
+    def __init__(self) -> None:
+        self.trees: list = []
+        self.offsets: list[int] = []
+        self.size = 0
+
+    def extend(self, X: np.ndarray, Y: np.ndarray) -> None:
+        """Index the points ``X[size:], Y[size:]`` too."""
+        from scipy.spatial import cKDTree
+
+        if len(X) > self.size:
+            self.trees.append(cKDTree(np.column_stack([X[self.size :], Y[self.size :]]), balanced_tree=False, compact_nodes=False))
+            self.offsets.append(self.size)
+            self.size = len(X)
+
+    def query(self, centres: np.ndarray, k: int) -> tuple[np.ndarray, np.ndarray]:
+        """``(dist, index)``, both ``(s, k)``: the k points nearest each of ``centres (s, 2)``, ascending
+        (distance inf and index 0 where there are fewer than k)."""
+        dist, index = [], []
+        for tree, offset in zip(self.trees, self.offsets):
+            d, q = tree.query(centres, k=k)
+            d, q = d.reshape(len(centres), k), q.reshape(len(centres), k)
+            dist.append(d)
+            index.append(np.where(np.isfinite(d), q + offset, 0))
+        dist, index = np.hstack(dist), np.hstack(index)
+        order = np.argsort(dist, axis=1, kind="stable")[:, :k]
+        return np.take_along_axis(dist, order, axis=1), np.take_along_axis(index, order, axis=1)
+
+    def copies(self, X: np.ndarray, Y: np.ndarray, rows: np.ndarray) -> np.ndarray:
+        """The indexed points (rows of ``X, Y``) equal to one of ``rows``, those included."""
+        found = [rows]
+        for tree, offset in zip(self.trees, self.offsets):
+            for row, hits in zip(rows, tree.query_ball_point(np.column_stack([X[rows], Y[rows]]), 0.0)):
+                hits = np.asarray(hits, np.int64) + offset
+                found.append(hits[(X[hits] == X[row]) & (Y[hits] == Y[row])])  # a distance can underflow to 0
+        return np.unique(np.concatenate(found))
+
+    def ball(self, x: float, y: float, r: float) -> np.ndarray:
+        """The points within ``r`` of ``(x, y)``."""
+        found = [np.asarray(t.query_ball_point([x, y], r), np.int64) + o for t, o in zip(self.trees, self.offsets)]
+        return np.concatenate(found)
+
+
+def _load_near(loaded, need: np.ndarray, H: np.ndarray, reach: float) -> tuple[bool, float]:
+    """Load the part of ``need (c, 4)`` within ``reach`` of the box ``H``, doubling ``reach``
+    until something loads (or there is no need); ``(whether anything loaded, reach)``. A disc
+    spanning an empty stretch to points not loaded yet is cut down by the nearest of them,
+    so the land it would cover further out is never loaded."""
+    if not (need[:, 0] <= need[:, 2]).any():
+        return False, reach
+    while True:
+        window = H + np.array([-reach, -reach, reach, reach])
+        part = np.column_stack([np.maximum(need[:, :2], window[:2]), np.minimum(need[:, 2:], window[2:])])
+        if loaded.grow(part):
+            return True, reach
+        reach *= 2.0
+
+
+def _conflicts(X, Y, T, flag, PX, PY, keep, tree, k: int = 8) -> tuple[np.ndarray, np.ndarray]:
+    """``(points, clean)``: loaded rows (of ``PX, PY``, indexed by ``tree``, a :class:`_Nearest`) outside the subset
+    ``keep`` in conflict with the triangles of ``T`` (over the subset's ``X, Y``) touching a
+    ``flag``-ged vertex — those among the ``k`` loaded points nearest each disc's centre, or
+    the nearest one when they do not decide — and the rows of ``T`` touching a flagged
+    vertex that are in conflict with no loaded point."""
+    tris, cx, cy, r = discs(X, Y, T, flag)
+    if len(tris) == 0:
+        return np.zeros(0, np.int64), tris
+    finite = np.isfinite(r)
+    near = np.zeros((len(tris), k), np.int64)
+    dist = np.full((len(tris), k), np.inf)
+    if finite.any():
+        dist[finite], near[finite] = tree.query(np.column_stack([cx[finite], cy[finite]]), k)
+    conflict, undecided = near_conflicts(X, Y, T, tris, r, PX, PY, keep, near, dist)
+    found = [near[conflict]]
+    hit = conflict.any(axis=1)
+    for i in np.flatnonzero(undecided & ~hit):
+        a, b, c = T[tris[i]]
+        if finite[i]:
+            candidates = tree.ball(cx[i], cy[i], r[i])
+        else:
+            candidates = np.arange(len(PX))
+        q = conflict_among(X, Y, a, b, c, PX, PY, candidates[~keep[candidates]], cx[i], cy[i])
+        if q >= 0:
+            found.append(np.array([q]))
+            hit[i] = True
+    # all copies of a point, so the engine keeps the first (lowest id), as on all the points
+    return tree.copies(PX, PY, np.unique(np.concatenate(found))), tris[~hit]
 
 
 def triangulate_tile(tile: int, layout, table, hull: np.ndarray, spill: str, out_path: str, points: int) -> dict:
@@ -141,9 +279,9 @@ def triangulate_tile(tile: int, layout, table, hull: np.ndarray, spill: str, out
     rect = layout.tile_rect(tile)
     loaded = _Loaded(layout, table, spill)
     loaded.load(own_cells, table.box[own_cells])
-    own = len(loaded.parts[0])
+    own = loaded.size
     loaded.add(loaded.missing(hull))
-    hull_rows = own + len(loaded.parts[1])  # rows from own to here: the hull's points
+    hull_rows = loaded.size  # rows from own to here: the hull's points
     margin = HALO_SPACINGS * _spacing(rect, own)
     rounds = 0
     while True:  # the first triangulation: widen the halo while the points are collinear
@@ -163,32 +301,13 @@ def triangulate_tile(tile: int, layout, table, hull: np.ndarray, spill: str, out
     is_own = np.zeros(len(pts), np.bool_)
     is_own[:own] = True
     distinct = int(np.count_nonzero(tri.duplicates[:own] == np.arange(own)))  # equal points share a cell
-    bad, need, redo = _finality(layout, table, pts, tri, is_own, H, loaded.known)
+    bad, need, redo = _finality(layout, table, pts, tri.triangles, tri.hull, is_own, H, loaded.known)
     T = tri.triangles
     faces = [T[owned(T, pts["id"], is_own) & ~touching(T, redo)]]
     if bad:
-        # Redo the stars of the ``redo`` points: triangulate the loaded points of a box per
-        # cell around them (and the survey's hull), widening each box by what the points
-        # outside it would need, until everything touching them is final.
-        hull_row = np.zeros(hull_rows, np.bool_)
-        hull_row[:own] = np.isin(pts["id"][:own], hull["id"])
-        hull_row[own:] = True
-        pts, cell = loaded.all()
-        boxes = _around(layout, pts[redo], cell[redo], margin)
-        widen = np.array([-margin, -margin, margin, margin])
-        while bad:
-            loaded.grow(need)
-            asked = np.flatnonzero(need[:, 0] <= need[:, 2])
-            _union(boxes, asked, need[asked] + widen)
-            pts, cell = loaded.all()
-            keep = in_boxes(pts["x"], pts["y"], cell, boxes)
-            keep[:hull_rows] |= hull_row
-            rows = np.flatnonzero(keep)
-            rounds += 1
-            tri = delaunay(np.column_stack([pts["x"][rows], pts["y"][rows]]))
-            flag = np.zeros(len(rows), np.bool_)
-            flag[np.searchsorted(rows, np.flatnonzero(redo))] = True  # each redo point is in its cell's box
-            bad, need, _ = _finality(layout, table, pts[rows], tri, flag, _EMPTY, _clip(loaded.known, boxes))
+        tri, rows, flag, extra = _redo(layout, table, loaded, pts[redo], redo, need, own, hull_rows, hull, H, margin)
+        rounds += extra
+        pts, _ = loaded.all()
         T = tri.triangles
         faces.append(rows[T[owned(T, pts["id"][rows], rows < own) & touching(T, flag)]])
     entry = _write(np.concatenate(faces), pts, out_path, points)
@@ -213,7 +332,7 @@ def _write(F: np.ndarray, pts: np.ndarray, out_path: str, points: int) -> dict:
     used = used[np.argsort(ids[used])]  # distinct ids: the rows of a duplicate id were merged, only one is used
     rank = np.empty(len(pts), np.int64)
     rank[used] = np.arange(len(used))
-    faces = canonical(rank[F], len(used))
+    faces = rotated(rank[F])
     xyz = np.column_stack([pts["x"][used], pts["y"][used], pts["z"][used]])
     write_tile(out_path, ids[used], xyz, faces, points)
     if len(faces):
