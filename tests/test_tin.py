@@ -65,13 +65,16 @@ def _survey(kind: str, n: int, seed: int) -> np.ndarray:
     if kind == "lake":  # a round lake with no returns, 60% of the width
         P = rng.random((2 * n, 2)) * 1000
         return P[np.hypot(P[:, 0] - 500, P[:, 1] - 500) > 300][:n]
+    if kind == "river":  # LAS-quantised to 10 cm, a 60 m wide empty band crossing the survey diagonally
+        P = np.round(rng.random((2 * n, 2)) * 1000, 1)
+        return P[np.abs(P[:, 0] - P[:, 1]) > 40][:n]
     if kind == "thin strip":  # a 1000 x 5 m strip, LAS-quantised to 1 cm at UTM-sized offsets
         P = np.column_stack([rng.random(n) * 1000 + 512700, rng.random(n) * 5 + 5403500])
         return np.round(P, 2)
     raise ValueError(kind)
 
 
-KINDS = ["uniform", "clustered", "integer grid", "duplicate clusters", "lake", "thin strip"]
+KINDS = ["uniform", "clustered", "integer grid", "duplicate clusters", "lake", "river", "thin strip"]
 
 
 @pytest.mark.parametrize("kind", KINDS)
@@ -92,6 +95,18 @@ def test_tiled_triangles_equal_the_in_core_ones_on_1e5_points(tmp_path, client):
     result = tin(P, tmp_path, tile=4_000, client=client)
     assert result["tiles"] >= 20
     assert (tiled_triangles(tmp_path) == canonical(scanmesh.delaunay(P).triangles)).all()
+
+
+def test_a_synthetic_survey_with_lakes_buildings_and_strips(tmp_path, client):
+    """Quantised LAZ coordinates, lakes and a river crossing tiles, dense wall columns, overlapping strips."""
+    from scanmesh.synthetic.survey import write_survey
+
+    path = tmp_path / "survey.laz"
+    write_survey(path, 100_000, seed=4, quiet=True)
+    P = scanmesh.read(path).points
+    result = tin(str(path), tmp_path / "out", tile=3_000, client=client)
+    assert result["tiles"] >= 30
+    assert (tiled_triangles(tmp_path / "out") == canonical(scanmesh.delaunay(P[:, :2]).triangles)).all()
 
 
 def test_the_shared_lidar_sample(tmp_path, client, shared_data):

@@ -19,6 +19,12 @@ triangle too flat for the bound counts as an unbounded disc. Hull edges are deci
 the exact orientation predicate. What a triangle that is not final needs is the box
 around the part of its disc in each cell, so a flat triangle along the survey's edge,
 whose huge disc only grazes the data, loads a sliver, not the cells.
+
+A tile redoing the stars of some points triangulates only a subset of what it loaded. A
+triangle of the subset is final when, besides, no loaded point outside the subset is in
+conflict with it — strictly inside its circle, the symbolic perturbation of the exact
+in-circle predicate deciding ties as the engine does (:func:`near_conflicts`,
+:func:`conflict_among`); the points of the subset are not, the triangle being theirs.
 """
 
 from __future__ import annotations
