@@ -264,7 +264,8 @@ def near_conflicts(X, Y, T, rows, r, PX, PY, in_set, near, dist):
     return conflict, undecided
 
 
-@njit(cache=True)
+# compiled at import, so that precompile caches it: few runs ever reach it
+@njit("int64(float64[::1], float64[::1], int64, int64, int64, float64[::1], float64[::1], int64[::1], float64, float64)", cache=True)
 def conflict_among(X, Y, a, b, c, PX, PY, candidates, cx, cy):
     """Of the loaded points ``candidates (q,)``, the one strictly inside the circle of the
     counter-clockwise triangle (a, b, c) nearest ``(cx, cy)``; -1 if none."""

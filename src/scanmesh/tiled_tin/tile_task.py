@@ -259,7 +259,7 @@ def _conflicts(X, Y, T, flag, PX, PY, keep, tree, k: int = 8) -> tuple[np.ndarra
             candidates = tree.ball(cx[i], cy[i], r[i])
         else:
             candidates = np.arange(len(PX))
-        q = conflict_among(X, Y, a, b, c, PX, PY, candidates[~keep[candidates]], cx[i], cy[i])
+        q = conflict_among(X, Y, int(a), int(b), int(c), PX, PY, candidates[~keep[candidates]], cx[i], cy[i])
         if q >= 0:
             found.append(np.array([q]))
             hit[i] = True
