@@ -267,6 +267,30 @@ def test_integer_keyed_resolver_matches_fraction_oracles(pts, keys, shift):
         assert _sign(incircle_tie(*flat, *keys)) == got
 
 
+def test_every_four_points_of_a_4x4_grid_match_the_fraction_oracle():
+    """Exhaustive: all 16^4 ordered 4-tuples of a 4x4 integer grid, repeated points included
+    (ties, repeats and collinear quadruples everywhere). On each tie of four distinct points
+    the keyed resolver with a repeated key, lowest or not, gaps or not, gives 0 like the
+    oracle: equal keys name one point."""
+    g = np.array([(x, y) for x in range(4) for y in range(4)], dtype=np.float64)
+    q = g[np.array(list(itertools.product(range(16), repeat=4)))]
+    pert = np.sign(incircle_perturbed(q[:, 0], q[:, 1], q[:, 2], q[:, 3]))
+    plain = np.sign(_incircle(q))
+    off = plain != 0
+    assert (pert[off] == plain[off]).all()
+    distinct_ties = 0
+    for t in np.flatnonzero(~off):
+        pts = list(q[t])
+        assert pert[t] == perturbed_sign_cofactors(pts, _lex_keys(pts))
+        if pert[t] == 0:
+            continue
+        distinct_ties += 1
+        flat = q[t].reshape(-1).tolist()
+        for keys in ((0, 0, 1, 2), (0, 2, 2, 5), (5, 0, 2, 2), (2, 5, 0, 5), (1, 3, 3, 3)):
+            assert _sign(incircle_tie(*flat, *keys)) == perturbed_sign_cofactors(pts, keys) == 0
+    assert distinct_ties > 1000
+
+
 @settings(max_examples=200, deadline=None)
 @given(pts=four_points(), perm=st.permutations([0, 1, 2, 3]))
 def test_predicate_is_alternating_in_its_rows(pts, perm):
