@@ -79,11 +79,16 @@ class _Loaded:
         self.known[cells] = new
         return True
 
-    def grow(self, need: np.ndarray) -> bool:
-        """Load what ``need (c, 4)`` asks for (cells whose need only touches their known box:
-        whole); whether any known box grew."""
-        grow = np.flatnonzero(need[:, 0] <= need[:, 2])
-        return self.load(grow, need[grow]) or self.load(grow, self.table.box[grow])
+    def grow(self, need: np.ndarray, window: np.ndarray) -> bool:
+        """Load what ``need (c, 4)`` asks for (where that only touches the known boxes, the
+        cells asked, whole), within the box ``window``; whether any known box grew."""
+        part = _cut(need, window)
+        asked = np.flatnonzero(_nonempty(part))
+        if self.load(asked, part[asked]):
+            return True
+        whole = _cut(self.table.box[asked], window)
+        inside = _nonempty(whole)
+        return self.load(asked[inside], whole[inside])
 
     def unknown_left(self) -> bool:
         box, k, count = self.table.box, self.known, self.table.count
@@ -226,14 +231,22 @@ def _load_near(loaded, need: np.ndarray, H: np.ndarray, reach: float) -> tuple[b
     until something loads (or there is no need); ``(whether anything loaded, reach)``. A disc
     spanning an empty stretch to points not loaded yet is cut down by the nearest of them,
     so the land it would cover further out is never loaded."""
-    if not (need[:, 0] <= need[:, 2]).any():
+    if not _nonempty(need).any():
         return False, reach
     while True:
-        window = H + np.array([-reach, -reach, reach, reach])
-        part = np.column_stack([np.maximum(need[:, :2], window[:2]), np.minimum(need[:, 2:], window[2:])])
-        if loaded.grow(part):
+        if loaded.grow(need, H + np.array([-reach, -reach, reach, reach])):
             return True, reach
         reach *= 2.0
+
+
+def _cut(boxes: np.ndarray, window: np.ndarray) -> np.ndarray:
+    """The rows of ``boxes (c, 4)`` cut to the box ``window (4,)``."""
+    return np.column_stack([np.maximum(boxes[:, :2], window[:2]), np.minimum(boxes[:, 2:], window[2:])])
+
+
+def _nonempty(boxes: np.ndarray) -> np.ndarray:
+    """(c,) bool: the rows of ``boxes (c, 4)`` that are not empty (on either axis)."""
+    return (boxes[:, 0] <= boxes[:, 2]) & (boxes[:, 1] <= boxes[:, 3])
 
 
 def _conflicts(X, Y, T, flag, PX, PY, keep, tree, k: int = 8) -> tuple[np.ndarray, np.ndarray]:
