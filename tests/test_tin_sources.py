@@ -143,6 +143,17 @@ def test_las_header_fields(files):
     assert source.crs is None and opened["le.ply"].crs is None and opened["le.ply"].bounds is None
 
 
+def test_sources_whose_reads_decode_say_so(files):
+    """LAZ, text and binary_compressed PCD decode (a run keeps what it read of them); binary
+    records and arrays are read where they lie."""
+    from scanmesh.tiled_tin.array_source import ArraySource
+
+    _, opened = files
+    decoding = {name for name, source in opened.items() if source.decoding}
+    assert decoding == {"ascii.ply", "table.xyz", "ascii.pcd", "compressed.pcd", "fixed.laz", "layered.laz", "copc_like.laz"}
+    assert not ArraySource(np.zeros((3, 2))).decoding
+
+
 @pytest.mark.parametrize("name", list(KINDS))
 def test_a_source_pickles_small_and_reads_the_same_after(files, name):
     _, opened = files

@@ -21,6 +21,11 @@ class ArraySource:
     def count(self) -> int:
         return len(self.points)
 
+    @property
+    def decoding(self) -> bool:
+        """False: reading is slicing (see ``Source.decoding``)."""
+        return False
+
     def read(self, start: int, count: int) -> np.ndarray:
         """(count, 3) float64 rows ``start .. start + count - 1``."""
         part = np.asarray(self.points[start : start + count], np.float64)

@@ -1,4 +1,4 @@
-"""``--merge``: stream a TIN's tiles into one PLY without holding it in memory."""
+"""``--merge``: one PLY of a TIN's every point and triangle, written without holding it in memory."""
 
 from __future__ import annotations
 
@@ -28,13 +28,33 @@ def merge_tiles(folder: str, index: dict, vertices: str, out_path: str) -> None:
         f"element vertex {n}\nproperty double x\nproperty double y\nproperty double z\n"
         f"element face {m}\nproperty list uchar uint vertex_indices\nend_header\n"
     ).encode("ascii")
-    with atomic_output(out_path) as handle, open(vertices, "rb") as src:
+    with atomic_output(out_path) as handle:
         handle.write(header)
-        while block := src.read(_BLOCK):
-            handle.write(block)
+        handle.flush()
+        copy_bytes(vertices, handle.fileno(), 24 * n, len(header))
+        handle.seek(len(header) + 24 * n)
         for entry in index["tiles"]:
             ids, _, faces = read_tile(os.path.join(folder, entry["file"]))
             packed = np.empty(len(faces), [("n", "u1"), ("v", "<u4", (3,))])
             packed["n"] = 3
             packed["v"] = ids[faces]
-            handle.write(packed.tobytes())
+            handle.write(packed)
+
+
+def copy_bytes(src: str, fd: int, size: int, at: int) -> None:
+    """Copy the first ``size`` bytes of the file ``src`` into the open file ``fd`` from byte ``at``
+    (its offset unchanged): in the kernel (``copy_file_range``) where it can, else by blocks."""
+    src_fd = os.open(src, os.O_RDONLY)
+    try:
+        done = 0
+        while done < size:
+            step = min(size - done, _BLOCK)
+            try:
+                k = os.copy_file_range(src_fd, fd, step, done, at + done)
+            except (AttributeError, OSError):  # no such call here, or not between these file systems
+                k = os.pwrite(fd, os.pread(src_fd, step, done), at + done)
+            if k == 0:
+                raise ScanmeshError(f"the file ends at byte {done:,}, before {size:,}", path=src)
+            done += k
+    finally:
+        os.close(src_fd)

@@ -3,9 +3,12 @@
 Stages, each a set of Dask tasks that depend only on their arguments (so a retried task
 writes the same bytes):
 
-1. *sample* — every range of the input is read once: its bounds and every k-th point;
+1. *sample* — every range of the input is read: its bounds, every k-th point and its hull
+   (joined into the survey's by a task); a range whose reading decodes (LAZ, text) also
+   keeps its points in the spill store, so that it is decoded once;
 2. *layout* — the client splits the survey's box by the sample into tiles and cells;
-3. *spill* — every range is read again and bucketed by cell into the spill store;
+3. *spill* — every range (the kept points, else read again) is bucketed by cell into the
+   spill store;
 4. *triangulate* — one task per tile writes its tile file;
 5. the index, written last; then ``--merge`` and ``--dem`` read the tiles.
 
@@ -154,10 +157,10 @@ def tin(
             ranges = plan_ranges(counts)
             cells = max(1, math.ceil(n / max(tile / CELLS_PER_TILE, 1)))
             stride = max(1, n // min(max(SAMPLES_PER_CELL * cells, 1 << 18), 1 << 24))
-            src_f = _put(cl, srcs)
-            sampled = _gather(cl, [cl.submit(sample_range, src_f, r, stride, pure=False) for r in ranges], "sampling", quiet)
+            src_f = [_put(cl, s) for s in srcs]  # one each: a task fetches only its file's source
+            sampled = _gather(cl, [cl.submit(sample_range, src_f[r.source], r, stride, spill, pure=False) for r in ranges], "sampling", quiet)
             bounds = np.array([b for b, _, _ in sampled])
-            hull = survey_hull([h for _, _, h in sampled])
+            hull_f = cl.submit(survey_hull, [h for _, _, h in sampled], pure=False)  # a worker's numba is started; the client's is not
             box = (bounds[:, 0].min(), bounds[:, 1].min(), bounds[:, 3].max(), bounds[:, 4].max())
             z_range = (float(bounds[:, 2].min()), float(bounds[:, 5].max()))
             t = lap("sample", t)
@@ -169,10 +172,9 @@ def tin(
                 with open(vertices, "wb") as handle:
                     handle.truncate(24 * n)
             layout_f = _put(cl, layout)
-            spilled = _gather(cl, [cl.submit(spill_range, src_f, r, layout_f, spill, vertices, pure=False) for r in ranges], "bucketing", quiet)
+            spilled = _gather(cl, [cl.submit(spill_range, src_f[r.source], r, layout_f, spill, vertices, pure=False) for r in ranges], "bucketing", quiet)
             cell_points = cell_table(layout, spilled)
             table = _put(cl, cell_points)
-            hull_f = _put(cl, hull)
             t = lap("spill", t)
             counts_per_tile = np.bincount(layout.cell_tile, weights=cell_points.count, minlength=layout.tiles)
             todo = [k for k in range(layout.tiles) if counts_per_tile[k] > 0]

@@ -106,6 +106,12 @@ class Source:
         _check_finite(self.path, points, start)
         return points
 
+    @property
+    def decoding(self) -> bool:
+        """Whether a read decodes (LAZ, text, binary_compressed PCD) rather than taking fixed-size
+        records from the page cache: a run keeps such a range's points once read instead of reading it again."""
+        return not isinstance(self._layout, _Records)
+
 
 def open_sources(paths) -> list[Source]:
     """A :class:`Source` for each of ``paths`` (one path or several), in the order given.

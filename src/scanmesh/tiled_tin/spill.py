@@ -6,25 +6,35 @@ the worker count. Each range is written once as ``range_NNNNNN.bin``: records
 ``(x, y, z float64, id int64)`` sorted by cell, within a cell in input order. Reading a
 cell's records range after range therefore gives its points in increasing global id, and
 since equal points share a cell, the first occurrence of a duplicate comes first.
+
+A range whose read decodes (LAZ, text: ``Source.decoding``) is decoded once: the sample
+stage keeps its points in ``raw_NNNNNN.bin`` (float64 x, y, z in input order), which the
+spill stage reads and then removes; a spill task that finds no raw file (a retry after
+it was removed) reads the source again, so the range file is the same either way. The
+store's files are written to a temporary name and renamed, not synced: the store lives
+only as long as the run.
 """
 
 from __future__ import annotations
 
+import contextlib
 import os
 from dataclasses import dataclass
 
 import numpy as np
+from numba import njit
 
 from ..errors import InvalidDataError
-from ..io.atomic import atomic_output
+from ..io.atomic import atomic_path
+from .layout import _descend
 
-RANGE_POINTS = 1 << 21
+RANGE_POINTS = 1 << 20  # 1e7 points: 10 ranges, 5 a worker on 2 (2^21: 5 ranges, 3 waves; 2^19 measured slower)
 RECORD = np.dtype([("x", "<f8"), ("y", "<f8"), ("z", "<f8"), ("id", "<i8")])
 
 
 @dataclass(frozen=True)
 class Range:
-    """Points ``start .. start + count - 1`` of ``sources[source]``, global ids from ``gid``."""
+    """Points ``start .. start + count - 1`` of input ``source`` (its number), global ids from ``gid``."""
 
     number: int
     source: int
@@ -44,9 +54,8 @@ def plan_ranges(counts: list[int]) -> list[Range]:
     return out
 
 
-def read_range(sources, r: Range) -> np.ndarray:
-    """(count, 3) float64 points of a range; InvalidDataError names the first NaN or infinite one."""
-    src = sources[r.source]
+def read_range(src, r: Range) -> np.ndarray:
+    """(count, 3) float64 points of a range of the source ``src``; InvalidDataError names the first NaN or infinite one."""
     xyz = src.read(r.start, r.count)
     bad = ~np.isfinite(xyz).all(axis=1)
     if bad.any():
@@ -55,15 +64,19 @@ def read_range(sources, r: Range) -> np.ndarray:
     return xyz
 
 
-def sample_range(sources, r: Range, stride: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def sample_range(src, r: Range, stride: int, folder: str) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """``(bounds (6,): xmin, ymin, zmin, xmax, ymax, zmax; sample (k, 2); hull)`` of a range:
     the sample holds the points whose global id is a multiple of ``stride``, ``hull`` the
-    records of its convex hull's points (collinear ones included, the first of equal points)."""
+    records of its convex hull's points (collinear ones included, the first of equal points).
+    Keeps the points in ``folder``'s raw file of the range when reading it decodes."""
     from ..hull import convex_hull
 
-    xyz = read_range(sources, r)
+    xyz = read_range(src, r)
+    if src.decoding:
+        with atomic_path(raw_file(folder, r.number)) as tmp:
+            xyz.tofile(tmp)
     first = (-r.gid) % stride
-    bounds = np.concatenate([xyz.min(axis=0), xyz.max(axis=0)])
+    bounds = np.array([xyz[:, j].min() for j in range(3)] + [xyz[:, j].max() for j in range(3)])  # a column at a time: 6x faster than axis=0
     return bounds, np.ascontiguousarray(xyz[first::stride, :2]), _records(xyz, r.gid, convex_hull(xyz[:, :2], collinear=True))
 
 
@@ -84,29 +97,130 @@ def survey_hull(parts: list[np.ndarray]) -> np.ndarray:
     return rec[convex_hull(np.column_stack([rec["x"], rec["y"]]), collinear=True)]
 
 
-def spill_range(sources, r: Range, layout, folder: str, vertices: str | None) -> tuple[np.ndarray, np.ndarray]:
+def spill_range(src, r: Range, layout, folder: str, vertices: str | None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Bucket a range into ``folder/range_NNNNNN.bin`` (atomically); also write its points
     into the flat ``vertices`` file (float64 x, y, z in input order) when given. Returns the
-    cells it holds points of (sorted), how many, and their points' bounding boxes ``(k, 4)``."""
-    xyz = read_range(sources, r)
+    cells it holds points of (sorted), how many, and their points' bounding boxes ``(k, 4)``.
+    Removes the range's raw file when done."""
+    raw = raw_file(folder, r.number)
+    xyz = _kept_points(raw, r)
+    if xyz is None:
+        xyz = read_range(src, r)
     if vertices is not None:
-        fd = os.open(vertices, os.O_WRONLY)
-        try:
-            os.pwrite(fd, np.ascontiguousarray(xyz).tobytes(), r.gid * 24)
-        finally:
-            os.close(fd)
-    cells = layout.cells_of(xyz[:, :2])
-    order = np.argsort(cells, kind="stable")
-    records = _records(xyz, r.gid, order)
-    with atomic_output(range_file(folder, r.number)) as handle:
-        handle.write(records.tobytes())
-    present, starts, counts = np.unique(cells[order], return_index=True, return_counts=True)
-    box = np.column_stack([np.minimum.reduceat(records[f], starts) for f in ("x", "y")] + [np.maximum.reduceat(records[f], starts) for f in ("x", "y")])
-    return present.astype(np.int64), counts.astype(np.int64), box
+        write_at(vertices, xyz, r.gid * 24)
+    records = np.empty(r.count, RECORD)
+    count = np.zeros(layout.cells, np.int64)
+    box = np.hstack([np.full((layout.cells, 2), np.inf), np.full((layout.cells, 2), -np.inf)])
+    words = records.view(np.float64).reshape(r.count, 4)
+    _bucket(xyz, cells_of(layout, xyz), r.gid, words, words.view(np.int64), count, box)
+    with atomic_path(range_file(folder, r.number)) as tmp:
+        records.tofile(tmp)
+    with contextlib.suppress(FileNotFoundError):
+        os.unlink(raw)
+    present = np.flatnonzero(count)
+    return present, count[present], box[present]
+
+
+def cells_of(layout, xyz: np.ndarray) -> np.ndarray:
+    """(n,) int64 cell of each point of ``xyz (n, 3) float64``: ``layout.cells_of``'s answer,
+    found faster for points in survey order. A cell holds exactly the points of its half-open
+    box (a point goes right when not below a split), so a point in the box of the previous
+    point's cell is in that cell; the others descend the tree."""
+    boxes = np.empty((layout.cells, 4))
+    _leaf_boxes(layout.axis, layout.split, layout.left, layout.right, layout.leaf_cell, boxes)
+    out = np.empty(len(xyz), np.int64)
+    _cells(xyz, layout.axis, layout.split, layout.left, layout.right, layout.leaf_cell, boxes, out)
+    return out
+
+
+@njit(cache=True)
+def _leaf_boxes(axis, split, left, right, leaf_cell, boxes):
+    """``boxes[c] = x0, y0, x1, y1``: the points the descent sends to cell ``c`` are those of
+    ``[x0, x1) x [y0, y1)`` (infinite at the survey's edges)."""
+    lo = np.full((len(axis), 2), -np.inf)
+    hi = np.full((len(axis), 2), np.inf)
+    stack = np.empty(len(axis), np.int64)
+    stack[0], top = 0, 1
+    while top > 0:
+        top -= 1
+        v = stack[top]
+        a = axis[v]
+        if a < 0:
+            c = leaf_cell[v]
+            boxes[c, 0], boxes[c, 1], boxes[c, 2], boxes[c, 3] = lo[v, 0], lo[v, 1], hi[v, 0], hi[v, 1]
+            continue
+        lo[left[v]], hi[left[v]], lo[right[v]], hi[right[v]] = lo[v], hi[v], lo[v], hi[v]
+        hi[left[v], a] = min(hi[v, a], split[v])
+        lo[right[v], a] = max(lo[v, a], split[v])
+        stack[top], stack[top + 1] = left[v], right[v]
+        top += 2
+
+
+@njit(cache=True)
+def _cells(xyz, axis, split, left, right, leaf_cell, boxes, out):
+    """``out[i]``: the cell of point ``xyz[i]`` (see :func:`cells_of`)."""
+    one = np.empty(1, np.int64)
+    last = -1
+    for i in range(xyz.shape[0]):
+        x, y = xyz[i, 0], xyz[i, 1]
+        if last < 0 or not (boxes[last, 0] <= x < boxes[last, 2] and boxes[last, 1] <= y < boxes[last, 3]):
+            _descend(axis, split, left, right, leaf_cell, xyz[i : i + 1], one)
+            last = one[0]
+        out[i] = last
+
+
+@njit(cache=True)
+def _bucket(xyz, cells, gid, coords, ids, count, box):
+    """Stable counting sort of the points ``xyz (n, 3) float64`` by ``cells (n,) int64``: row
+    ``i`` goes to ``coords (n, 4) float64`` columns 0-2 and its id ``gid + i`` to column 3 of
+    ``ids (n, 4) int64``, the same records seen as integers. ``count (c,)`` (zeros) gets each
+    cell's points and ``box (c, 4)`` (``+inf, +inf, -inf, -inf``) their x0, y0, x1, y1."""
+    for i in range(len(cells)):
+        count[cells[i]] += 1
+    at = np.empty(len(count), np.int64)
+    total = 0
+    for c in range(len(count)):
+        at[c] = total
+        total += count[c]
+    for i in range(len(cells)):
+        c = cells[i]
+        k = at[c]
+        at[c] = k + 1
+        x, y = xyz[i, 0], xyz[i, 1]
+        coords[k, 0], coords[k, 1], coords[k, 2] = x, y, xyz[i, 2]
+        ids[k, 3] = gid + i
+        box[c, 0] = min(box[c, 0], x)
+        box[c, 1] = min(box[c, 1], y)
+        box[c, 2] = max(box[c, 2], x)
+        box[c, 3] = max(box[c, 3], y)
+
+
+def write_at(path: str, data: np.ndarray, at: int) -> None:
+    """Write the bytes of the array ``data`` into the existing file ``path`` from byte ``at``."""
+    view = memoryview(np.ascontiguousarray(data).reshape(-1).view(np.uint8))
+    fd = os.open(path, os.O_WRONLY)
+    try:
+        done = 0
+        while done < len(view):
+            done += os.pwrite(fd, view[done:], at + done)
+    finally:
+        os.close(fd)
+
+
+def _kept_points(raw: str, r: Range) -> np.ndarray | None:
+    """The (count, 3) float64 points the sample stage kept in ``raw``; None when there is no such file."""
+    try:
+        return np.fromfile(raw, np.float64).reshape(r.count, 3)
+    except FileNotFoundError:
+        return None
 
 
 def range_file(folder: str, number: int) -> str:
     return os.path.join(folder, f"range_{number:06d}.bin")
+
+
+def raw_file(folder: str, number: int) -> str:
+    return os.path.join(folder, f"raw_{number:06d}.bin")
 
 
 @dataclass(frozen=True)
