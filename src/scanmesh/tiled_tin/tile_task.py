@@ -145,10 +145,11 @@ def _redo(layout, table, loaded, seeds, redo, need, own, hull_rows, hull, H, mar
     The subset starts as the loaded points of a box per cell around the redo points (and the
     survey's hull). A triangle of it is final when its disc lies where every point is
     loaded and no loaded point outside the subset is in conflict with it (inside its circle,
-    ties broken as the engine breaks them). Each round loads what discs need and adds, per
-    triangle in conflict, the conflicting point nearest its disc's centre — so a disc that
-    spans a lake to its missing far shore is cut down by the shore's points nearest it,
-    rather than by loading and triangulating all the land the disc covers.
+    ties broken as the engine breaks them). Each round loads what the discs need within a
+    reach of ``H`` (:func:`_load_near`) and adds, per triangle in conflict, the conflicting
+    points among those nearest its disc's centre, every copy of them — so a disc that spans
+    a lake to its missing far shore is cut down by the shore's points nearest it, rather
+    than by loading and triangulating all the land the disc covers.
     """
     from ..delaunay2d import delaunay
 
