@@ -125,3 +125,22 @@ def test_the_merged_ply_is_the_same_without_copy_file_range(tmp_path, client, mo
     merge.merge_tiles(str(out), read_index(out), str(vertices), str(tmp_path / "again.ply"))
     assert (tmp_path / "again.ply").read_bytes() == (tmp_path / "ref.ply").read_bytes()
     assert sorted(p.name for p in tmp_path.iterdir()) == ["again.ply", "out", "ref.ply", "vertices.bin"]
+
+
+def test_cells_of_is_the_tree_descent_for_points_in_any_order_and_on_the_splits():
+    from scanmesh.tiled_tin.layout import build_layout
+
+    rng = np.random.default_rng(8)
+    sample = rng.random((20_000, 2)) * 1000
+    layout = build_layout(sample, 10.0, (0.0, 0.0, 1000.0, 1000.0), 4_000)
+    splits = layout.split[layout.axis >= 0]
+    on_split = np.column_stack([rng.choice(splits, 2_000), rng.choice(splits, 2_000)])  # on the split lines
+    walk = np.cumsum(rng.normal(0, 3, (20_000, 2)), axis=0) % 1000  # survey order: neighbours follow
+    for xy in (walk, rng.random((5_000, 2)) * 1000, on_split, np.array([[0.0, 0.0], [1000.0, 1000.0]])):
+        expected = []
+        for x, y in xy:
+            node = 0
+            while layout.axis[node] >= 0:
+                node = layout.left[node] if (x, y)[layout.axis[node]] < layout.split[node] else layout.right[node]
+            expected.append(layout.leaf_cell[node])
+        assert np.array_equal(layout.cells_of(xy), expected)

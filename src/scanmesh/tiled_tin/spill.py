@@ -26,7 +26,6 @@ from numba import njit
 
 from ..errors import InvalidDataError
 from ..io.atomic import atomic_path
-from .layout import _descend
 
 RANGE_POINTS = 1 << 20  # 1e7 points: 10 ranges, 5 a worker on 2 (2^21: 5 ranges, 3 waves; 2^19 measured slower)
 RECORD = np.dtype([("x", "<f8"), ("y", "<f8"), ("z", "<f8"), ("id", "<i8")])
@@ -112,61 +111,13 @@ def spill_range(src, r: Range, layout, folder: str, vertices: str | None) -> tup
     count = np.zeros(layout.cells, np.int64)
     box = np.hstack([np.full((layout.cells, 2), np.inf), np.full((layout.cells, 2), -np.inf)])
     words = records.view(np.float64).reshape(r.count, 4)
-    _bucket(xyz, cells_of(layout, xyz), r.gid, words, words.view(np.int64), count, box)
+    _bucket(xyz, layout.cells_of(xyz), r.gid, words, words.view(np.int64), count, box)
     with atomic_path(range_file(folder, r.number)) as tmp:
         records.tofile(tmp)
     with contextlib.suppress(FileNotFoundError):
         os.unlink(raw)
     present = np.flatnonzero(count)
     return present, count[present], box[present]
-
-
-def cells_of(layout, xyz: np.ndarray) -> np.ndarray:
-    """(n,) int64 cell of each point of ``xyz (n, 3) float64``: ``layout.cells_of``'s answer,
-    found faster for points in survey order. A cell holds exactly the points of its half-open
-    box (a point goes right when not below a split), so a point in the box of the previous
-    point's cell is in that cell; the others descend the tree."""
-    boxes = np.empty((layout.cells, 4))
-    _leaf_boxes(layout.axis, layout.split, layout.left, layout.right, layout.leaf_cell, boxes)
-    out = np.empty(len(xyz), np.int64)
-    _cells(xyz, layout.axis, layout.split, layout.left, layout.right, layout.leaf_cell, boxes, out)
-    return out
-
-
-@njit(cache=True)
-def _leaf_boxes(axis, split, left, right, leaf_cell, boxes):
-    """``boxes[c] = x0, y0, x1, y1``: the points the descent sends to cell ``c`` are those of
-    ``[x0, x1) x [y0, y1)`` (infinite at the survey's edges)."""
-    lo = np.full((len(axis), 2), -np.inf)
-    hi = np.full((len(axis), 2), np.inf)
-    stack = np.empty(len(axis), np.int64)
-    stack[0], top = 0, 1
-    while top > 0:
-        top -= 1
-        v = stack[top]
-        a = axis[v]
-        if a < 0:
-            c = leaf_cell[v]
-            boxes[c, 0], boxes[c, 1], boxes[c, 2], boxes[c, 3] = lo[v, 0], lo[v, 1], hi[v, 0], hi[v, 1]
-            continue
-        lo[left[v]], hi[left[v]], lo[right[v]], hi[right[v]] = lo[v], hi[v], lo[v], hi[v]
-        hi[left[v], a] = min(hi[v, a], split[v])
-        lo[right[v], a] = max(lo[v, a], split[v])
-        stack[top], stack[top + 1] = left[v], right[v]
-        top += 2
-
-
-@njit(cache=True)
-def _cells(xyz, axis, split, left, right, leaf_cell, boxes, out):
-    """``out[i]``: the cell of point ``xyz[i]`` (see :func:`cells_of`)."""
-    one = np.empty(1, np.int64)
-    last = -1
-    for i in range(xyz.shape[0]):
-        x, y = xyz[i, 0], xyz[i, 1]
-        if last < 0 or not (boxes[last, 0] <= x < boxes[last, 2] and boxes[last, 1] <= y < boxes[last, 3]):
-            _descend(axis, split, left, right, leaf_cell, xyz[i : i + 1], one)
-            last = one[0]
-        out[i] = last
 
 
 @njit(cache=True)

@@ -136,9 +136,9 @@ def _finality(layout, table, pts, T, hull, own, H, known):
     return bad, need, bad_vertex
 
 
-def _redo(layout, table, loaded, seeds, redo, need, own, hull_rows, hull, H, margin):
+def _redo(layout, table, loaded, redo, need, own, hull_rows, hull, H, margin):
     """Triangulate a subset of the loaded points until every triangle touching the ``redo``
-    points (rows of the loaded points; their records ``seeds``) is final; ``need`` is what
+    points (a flag per loaded point) is final; ``need`` is what
     the first triangulation asked to load. Returns ``(tri, rows, flag, rounds)``: the last
     triangulation, the loaded rows it is of, which of those are redo points, the rounds.
 
@@ -154,7 +154,7 @@ def _redo(layout, table, loaded, seeds, redo, need, own, hull_rows, hull, H, mar
     from ..delaunay2d import delaunay
 
     pts, cell = loaded.all()  # the points of the first triangulation: nothing was loaded since
-    keep = in_boxes(pts["x"], pts["y"], cell, _around(layout, seeds, cell[redo], margin))
+    keep = in_boxes(pts["x"], pts["y"], cell, _around(layout, pts[redo], cell[redo], margin))
     keep[:own] |= np.isin(pts["id"][:own], hull["id"])
     keep[own:hull_rows] = True
     redo_rows = np.flatnonzero(redo)
@@ -319,7 +319,7 @@ def triangulate_tile(tile: int, layout, table, hull: np.ndarray, spill: str, out
     T = tri.triangles
     faces = [T[owned(T, pts["id"], is_own) & ~touching(T, redo)]]
     if bad:
-        tri, rows, flag, extra = _redo(layout, table, loaded, pts[redo], redo, need, own, hull_rows, hull, H, margin)
+        tri, rows, flag, extra = _redo(layout, table, loaded, redo, need, own, hull_rows, hull, H, margin)
         rounds += extra
         pts, _ = loaded.all()
         T = tri.triangles
