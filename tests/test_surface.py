@@ -17,7 +17,6 @@ from scanmesh.geometry import Mesh, PointCloud
 from scanmesh.predicates import incircle, orient2d
 from scanmesh.reconstruction.merge import merge_scans
 from scanmesh.reconstruction.surface import (
-    MAX_HOLE_EDGES,
     _without_tiny_components,
     consolidated,
     reconstruct_surface,
@@ -305,7 +304,9 @@ def _used_vertices(mesh: Mesh) -> Mesh:
 def test_horse_and_dragon_close_like_their_references(shared_data):
     """Both references are closed; measured 2026-12-15: the horse's Hausdorff 0.54% of the
     diagonal (0.84% with a 60-degree normal filter), the dragon 0 boundary edges and 8% fewer
-    faces than its reference (114 boundary edges with 50-edge hole filling, 104 at 60 degrees)."""
+    faces than its reference (114 boundary edges with 50-edge hole filling, 104 at 60 degrees).
+    2026-12-25, with the left-out points put back: the horse 0.500%, the dragon 6.5% fewer
+    faces (its reference repeats faces and is not a manifold)."""
     from scanmesh import read
 
     horse = _used_vertices(read(shared_data / "horse" / "horse.ply"))
@@ -316,7 +317,7 @@ def test_horse_and_dragon_close_like_their_references(shared_data):
     dragon = _used_vertices(read(shared_data / "dragon" / "dragon_vrip_res4.obj"))
     mesh = reconstruct_surface(dragon.vertices, quiet=True)
     assert len(mesh_topology.boundary_edges(mesh.faces)) == 0 and len(mesh_topology.nonmanifold_edges(mesh.faces)) == 0
-    assert abs(len(mesh.faces) / len(dragon.faces) - 0.92) < 0.01
+    assert abs(len(mesh.faces) / len(dragon.faces) - 0.935) < 0.01
 
 
 def _sphere_without_cap(radius: float, n: int = 6000, seed: int = 4) -> np.ndarray:
@@ -325,13 +326,12 @@ def _sphere_without_cap(radius: float, n: int = 6000, seed: int = 4) -> np.ndarr
 
 
 def test_a_missing_cap_stays_open_and_a_few_missing_points_are_filled():
-    # 6000 points on the unit sphere: spacing about 0.045. Caps of radius 0.25 (a loop of
-    # ~35 edges, short enough and narrow enough for the other tests to fill) are missing
-    # data; caps of radius 0.05 are a sparse spot to close.
+    # 6000 points on the unit sphere: spacing about 0.045. Caps of radius 0.25 (loops of 8
+    # and 9 edges, their fills 4.67 and 4.78 spacings from every point) are missing data;
+    # caps of radius 0.05 are a sparse spot to close.
     opened = reconstruct_surface(_sphere_without_cap(0.25), quiet=True)
     loops = mesh_topology.boundary_loops(opened.faces)
     assert len(loops) == 2 and sorted(map(len, loops), reverse=True) == opened.metadata["unscanned_loops_open"]
-    assert all(len(loop) <= MAX_HOLE_EDGES for loop in loops)
     assert mesh_topology.euler_characteristic(opened.faces, len(opened.vertices)) == 0  # a sphere with two holes
     capped = reconstruct_surface(_sphere_without_cap(0.25), quiet=True, max_cap_gap=None)
     assert len(mesh_topology.boundary_edges(capped.faces)) == 0
@@ -392,23 +392,29 @@ def test_merged_blob_scans_close_across_the_seams():
     assert mesh.metadata["consolidated"] > 0 and mesh.metadata["normals"] == "estimated, towards the scanners"
     f = mesh.faces
     assert len(mesh_topology.nonmanifold_edges(f)) == 0 and mesh_topology.face_components(f)[1] == 1
-    # only the unscanned bottom (measured: one loop of 16 edges, left open as too wide) stays open
+    # only the unscanned bottom stays open (measured: loops of 16, 7 and 4 edges whose fills
+    # lie 11.8, 8.8 and 6.1 median spacings from every point, all in the lowest quarter)
     loops = mesh_topology.boundary_loops(f)
-    assert len(loops) <= 1 and sorted(map(len, loops)) == mesh.metadata["unscanned_loops_open"]
+    assert len(loops) <= 3 and sorted(map(len, loops), reverse=True) == mesh.metadata["unscanned_loops_open"]
+    z = mesh.vertices[:, 2]
+    assert all(z[loop].max() < z.min() + 0.3 * np.ptp(z) for loop in loops)
     assert mesh_topology.euler_characteristic(f, len(mesh.vertices)) == 2 - len(loops)
     assert _signed_volume(mesh) > 0
     assert np.abs(Blob().distance(mesh.vertices[np.unique(f)])).max() < 0.02
 
 
 def test_a_wide_unscanned_part_stays_open():
+    # the blob's unscanned bottom: a loop of 21 edges, 39 median edges across, whose fill
+    # lies 8.2 of the cloud's median spacings from every point (2.7 of the rim's own: the
+    # scans graze it)
     scans = list(iter_scans(Blob(), 5, resolution=(120, 120), noise=0.002, seed=1))
     merged = merge_scans([s.cloud for s in scans], [s.pose for s in scans])
     mesh = reconstruct_surface(merged, quiet=True)
     wide = mesh.metadata["unscanned_loops_open"]
-    assert len(wide) == 1 and wide[0] <= 50  # short enough to fill, but 39 median edges across
+    assert len(wide) == 1 and wide[0] <= 50
     loops = mesh_topology.boundary_loops(mesh.faces)
     assert sorted(map(len, loops), reverse=True) == mesh.metadata["open_loops"]
-    capped = reconstruct_surface(merged, quiet=True, max_hole_extent=None)
+    capped = reconstruct_surface(merged, quiet=True, max_cap_gap=None)
     assert capped.metadata["unscanned_loops_open"] == [] and len(capped.faces) == len(mesh.faces) + wide[0] - 2
 
 

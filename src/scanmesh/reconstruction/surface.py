@@ -31,17 +31,13 @@ from scanmesh.mesh_topology import face_components
 from scanmesh.normals import orient_by_tree, pca_normals
 from scanmesh.progress import Progress
 from scanmesh.reconstruction.holes import fill_holes
+from scanmesh.reconstruction.insertion import insert_points
 from scanmesh.reconstruction.repair import longest_edges_squared, make_manifold
 from scanmesh.reconstruction.tangent_delaunay import MAX_NORMAL_ANGLE, tangent_delaunay
 from scanmesh.working_scale import to_working
 
 _MIN_POINTS = 4
 _SPACING_NEIGHBOURS = 6
-# A closed object's gaps left by the tangent Delaunay reach ~45 edges at creases and thin
-# parts of the horse, 60 on the dragon (loops of 60 and 54 open at 50, none at 80; measured
-# 2026-12-15). Unscanned openings are told apart by the cap they would get (MAX_CAP_GAP,
-# MAX_HOLE_EXTENT), not by their length.
-MAX_HOLE_EDGES = 80
 # ten bunny scans (bun.conf, merged): loops / components left with 16, 24, 32, 48
 # neighbours 8/21, 2/13, 1/7, 6/12 (77/133 without); mean vertex displacement 0.1 mm
 CONSOLIDATE_NEIGHBOURS = 24
@@ -52,22 +48,23 @@ CONSOLIDATE_LIMIT = 8.0
 # components with fewer faces than this share of all faces are dropped: on merged scans
 # they are bits of a second sheet (1-46 faces next to a 267k-face bunny, within 1.5 mm of it)
 MIN_COMPONENT_SHARE = 1e-3
-# the demo blob's unscanned bottom at 120x120 scans: a 21-edge loop 39 median edges wide
-# (a cap of long faces that smoothing then drags 0.07 off the surface)
-MAX_HOLE_EXTENT = 25.0
-# a fill face this many local spacings (mean distance to the 6 nearest points) from every
-# point caps an unscanned part. The bunny's base openings, partly bridged by the tangent
-# Delaunay, leave loops whose fills reach 3.6 and 4.0 (Hausdorff to bun_zipper 3.5% of the
-# diagonal when capped, 1.4% open); the horse's gaps, which its reference covers with long
-# faces, reach 2.7 (measured 2026-12-15). Loops down to 1.4 are the bunny's openings too.
-MAX_CAP_GAP = 3.0
+# A fill face this many spacings from every point caps a part with no points: an
+# unscanned base, a single scan's rim. The spacing is the smaller of the loop's own
+# (median over its vertices of the mean distance to the 6 nearest points) and the cloud's
+# median: a scan's grazing rim is sampled sparsely, a CAD-like model's fine parts densely.
+# Measured 2026-12-25 (the farthest fill face, in those spacings): gaps in closed models
+# (horse, dragon, igea and eleven unseen ones, loops of 4-114 edges) 1.3-3.74; parts with no
+# points 4.67-40 (the two missing polar caps of a 6000-point sphere, the synthetic blob's
+# unscanned bottom at 120 and 160 pixels, bun000's rim and its 47-edge shadow); the bunny's
+# base openings 4.60 and 5.26 (either is right: its reference is open there).
+MAX_CAP_GAP = 4.0
 
 
 def reconstruct_surface(
     cloud,
     *,
     k: int = 16,
-    max_hole_edges: int | None = MAX_HOLE_EDGES,
+    max_hole_edges: int | None = None,
     quiet: bool = False,
     k_normals: int = 16,
     k_max: int = 64,
@@ -77,7 +74,6 @@ def reconstruct_surface(
     two_votes: bool = True,
     consolidate: int | None = None,
     min_component_share: float = MIN_COMPONENT_SHARE,
-    max_hole_extent: float | None = MAX_HOLE_EXTENT,
     max_cap_gap: float | None = MAX_CAP_GAP,
 ) -> Mesh:
     """A triangle mesh through the points of ``cloud``, faces CCW seen from outside.
@@ -98,12 +94,10 @@ def reconstruct_surface(
     Gopi's neighbour filters; ``max_edge_ratio``: neighbours beyond this multiple of the
     distance to the 6th nearest are ignored (wide gaps are not bridged); ``two_votes``:
     also keep triangles two of their vertices propose; ``max_hole_edges``: boundary loops
-    of at most this many edges are filled (``None``: all; filling also closes an open
-    sheet whose border is that short, so lower it for open surfaces), unless the loop
-    looks unscanned: wider (largest bounding-box side) than ``max_hole_extent`` median
-    edge lengths, or its fill would put a face centroid farther than ``max_cap_gap``
-    local spacings (mean distance to the 6 nearest points) from every point (``None``
-    turns either test off). A fill there would cap missing data with long faces.
+    of at most this many edges are filled (``None``, the default: any size), unless the
+    loop bounds a part with no points: its fill would put a face centroid farther than
+    ``max_cap_gap`` spacings from every point (see :data:`MAX_CAP_GAP`; ``None`` turns the
+    test off). A fill there would cap missing data with long faces.
 
     ``consolidate``: neighbours of the plane each point is moved onto before
     triangulating (0: none); default ``None``: :data:`CONSOLIDATE_NEIGHBOURS` when the
@@ -190,8 +184,14 @@ def reconstruct_surface(
         n_kept = len(faces)
         # repair's faces, less whole components: an oriented manifold
         filled, holes_report = fill_holes(upts, faces, max_edges=max_hole_edges, checked=True)
-        faces, unscanned = _unscanned_left_open(upts, filled, n_kept, holes_report, tree, spacing, max_hole_extent, max_cap_gap)
+        faces, unscanned = _unscanned_left_open(upts, filled, n_kept, holes_report, tree, spacing, max_cap_gap)
     seconds["holes"] = time.perf_counter() - t0
+
+    t0 = time.perf_counter()
+    n_filled = len(faces)
+    with Progress("points put back", quiet=quiet):
+        faces, insertion = insert_points(upts, np.asarray(faces), nbr, _unused(faces, n), np.arange(n_kept, n_filled))
+    seconds["insertion"] = time.perf_counter() - t0
 
     faces = np.asarray(faces)
     out_faces = first[faces].astype(index_dtype(n_all)) if len(faces) else np.empty((0, 3), index_dtype(n_all))
@@ -213,10 +213,12 @@ def reconstruct_surface(
         "displacement_mean": float(moved.mean()),
         "displacement_max": float(moved.max()),
         "holes_filled": len(holes_report.filled) - len(unscanned),
-        "faces_added_by_holes": len(faces) - n_kept,
+        "faces_added_by_holes": n_filled - n_kept,
         "open_loops": sorted(holes_report.open.tolist() + unscanned, reverse=True),
         "unscanned_loops_open": unscanned,
         "unused_vertices": int(n_all - np.count_nonzero(np.bincount(out_faces.ravel(), minlength=n_all))),
+        "points_inserted": insertion.inserted,
+        "points_left_out": insertion.left_out,
         "repair": repair_report.as_dict(),
         "hole_filling": holes_report.as_dict(),
         "seconds": seconds,
@@ -242,6 +244,11 @@ def consolidated(points: np.ndarray, k: int) -> np.ndarray:
     return points - offset[:, None] * normals
 
 
+def _unused(faces: np.ndarray, n: int) -> np.ndarray:
+    """``(u,) int64`` ascending: the points ``0 .. n-1`` in no face of ``faces``."""
+    return np.flatnonzero(np.bincount(np.asarray(faces).reshape(-1), minlength=n) == 0)
+
+
 def _graph_components(nbr: np.ndarray) -> np.ndarray:
     """Connected-component label ``(n,) int`` of each point in the neighbour graph ``nbr (n, k)``."""
     n = len(nbr)
@@ -250,31 +257,22 @@ def _graph_components(nbr: np.ndarray) -> np.ndarray:
     return connected_components(graph, directed=False)[1]
 
 
-def _unscanned_left_open(points, faces, n_kept, report, tree, spacing, extent, gap):
+def _unscanned_left_open(points, faces, n_kept, report, tree, spacing, gap):
     """``faces`` (the first ``n_kept`` the mesh's, the rest the fills :func:`fill_holes`
-    described in ``report``) without the fills of unscanned parts, and those loops' edge
-    counts (largest first). A loop is unscanned when it is wider (largest bounding-box
-    side) than ``extent`` median edge lengths, or when a face of its fill has its centroid
-    farther than ``gap`` times the loop's median ``spacing (n,)`` from every point of
-    ``tree``; ``None`` turns a test off."""
+    described in ``report``) without the fills of parts with no points, and those loops'
+    edge counts (largest first). Such a loop has more than 3 edges and a face of its fill
+    has its centroid farther than ``gap`` spacings from every point of ``tree`` (the
+    spacing: the smaller of the loop's median ``spacing (n,)`` and the median of all);
+    ``None`` turns the test off."""
     sizes = report.filled
-    if len(faces) == n_kept or (extent is None and gap is None):
+    if len(faces) == n_kept or gap is None:
         return faces, []
     mesh_faces, new = faces[:n_kept], faces[n_kept:]
-    starts = np.concatenate([[0], np.cumsum(sizes)[:-1]])
-    verts = report.filled_vertices
     owner = np.repeat(np.arange(len(sizes)), sizes - 2)  # loop j got sizes[j] - 2 faces, in order
-    unscanned = np.zeros(len(sizes), np.bool_)
-    if extent is not None:
-        edge = np.median(np.linalg.norm(points[mesh_faces[:, 0]] - points[mesh_faces[:, 1]], axis=1))
-        at = points[verts]
-        width = np.maximum.reduceat(at, starts) - np.minimum.reduceat(at, starts)
-        unscanned |= width.max(axis=1) > extent * edge
-    if gap is not None:
-        scale = _segment_medians(spacing[verts], sizes)
-        widest = np.zeros(len(sizes))
-        np.maximum.at(widest, owner, tree.query(points[new].mean(axis=1))[0] / scale[owner])
-        unscanned |= widest > gap
+    scale = np.minimum(_segment_medians(spacing[report.filled_vertices], sizes), np.median(spacing))
+    widest = np.zeros(len(sizes))
+    np.maximum.at(widest, owner, tree.query(points[new].mean(axis=1))[0] / scale[owner])
+    unscanned = (widest > gap) & (sizes > 3)
     kept = np.concatenate([mesh_faces, new[~unscanned[owner]]])
     return kept, sorted(sizes[unscanned].tolist(), reverse=True)
 

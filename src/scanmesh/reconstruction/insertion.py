@@ -1,0 +1,276 @@
+"""Putting back the points a reconstruction left out.
+
+Where the tangent-plane rings fail (thin parts, creases, saddles, a hoof's flat sole whose
+normals came out wrong), manifold repair drops faces, tiny components are dropped and hole
+filling closes the gaps from the loops' own vertices: points there end up in no face.
+:func:`insert_points` puts each such point back: it splits the mesh face nearest to it in
+three, then flips the edges around it until each is Delaunay in the surface (the two
+angles facing it sum to at most 180 degrees), as incremental Delaunay insertion does in
+the plane. A flip is refused when it would repeat an edge or fold the surface
+(:data:`MAX_FOLD_DEGREES`). The mesh stays an oriented manifold and every point lands on
+the surface where the reference has it: the tip the tangent rings cut off, a crease they
+bridged.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+from numba import njit
+
+from ..metrics.distance import closest_on_triangle
+
+# a flip may leave the two faces at the edge at most this far from coplanar, or no farther
+# apart than they were
+MAX_FOLD_DEGREES = 30.0
+# flips allowed per edge handed to the flipping (each flip makes the angles facing an edge
+# sum to less; the bound guards against rounding cycles on a curved surface)
+FLIPS_PER_EDGE = 8
+
+
+@dataclass(eq=False)
+class InsertionReport:
+    """What :func:`insert_points` did: ``inserted`` points, ``flips`` made, and
+    ``left_out``, the points it could not place: ``"isolated"`` (no mesh face around its
+    nearest neighbours, nor around the points placed meanwhile)."""
+
+    inserted: int = 0
+    flips: int = 0
+    left_out: dict = field(default_factory=dict)
+
+    def as_dict(self) -> dict:
+        return {"inserted": self.inserted, "flips": self.flips, "left_out": dict(self.left_out)}
+
+
+def insert_points(points: np.ndarray, faces: np.ndarray, nbr: np.ndarray, candidates: np.ndarray,
+                  flip_first: np.ndarray | None = None) -> tuple[np.ndarray, InsertionReport]:
+    """``faces (m, 3)`` of an oriented manifold through ``points (n, 3) float64`` with each
+    point of ``candidates`` (ascending indices in no face) inserted, and what was done.
+    ``nbr (n, k) int64``: each point's nearest neighbours, itself first. ``flip_first``:
+    faces (indices into ``faces``) whose edges are flipped to Delaunay before (hole fills).
+    Points are taken nearest to the mesh first, so a cluster of them grows in from its rim;
+    a point with no face near waits for its neighbours. A new face array (``faces``' dtype):
+    the surviving faces in their order, then the new ones."""
+    report = InsertionReport()
+    first = np.empty(0, np.int64) if flip_first is None else np.asarray(flip_first, np.int64)
+    if (not len(candidates) and not len(first)) or not len(faces):
+        return faces, report
+    out, inserted, flips = _insert_all(
+        np.ascontiguousarray(points, dtype=np.float64), np.ascontiguousarray(faces, dtype=np.int64),
+        np.ascontiguousarray(nbr[:, 1:], dtype=np.int64), np.asarray(candidates, np.int64), first,
+        np.cos(np.radians(MAX_FOLD_DEGREES)), FLIPS_PER_EDGE,
+    )
+    report.inserted, report.flips = int(inserted), int(flips)
+    if inserted < len(candidates):
+        report.left_out["isolated"] = int(len(candidates) - inserted)
+    return out.astype(faces.dtype), report
+
+
+_FAN = 512  # faces at one vertex, dead ones included, that a fan may hold
+
+
+@njit(cache=True)
+def _fan(v, head, nxt, alive, out):
+    """The alive faces at vertex ``v`` into ``out``; their count."""
+    k = 0
+    e = head[v]
+    while e >= 0:
+        f = e // 3
+        if alive[f] and k < out.shape[0]:
+            out[k] = f
+            k += 1
+        e = nxt[e]
+    return k
+
+
+@njit(cache=True)
+def _add(rows, alive, head, nxt, count, a, b, c):
+    """Append face ``(a, b, c)`` as row ``count``; the new count."""
+    rows[count, 0], rows[count, 1], rows[count, 2] = a, b, c
+    alive[count] = True
+    for j in range(3):
+        v = rows[count, j]
+        e = 3 * count + j
+        nxt[e] = head[v]
+        head[v] = e
+    return count + 1
+
+
+@njit(cache=True)
+def _holds(rows, f, v):
+    return rows[f, 0] == v or rows[f, 1] == v or rows[f, 2] == v
+
+
+@njit(cache=True)
+def _third(rows, f, u, v):
+    for j in range(3):
+        if rows[f, j] != u and rows[f, j] != v:
+            return rows[f, j]
+    return -1
+
+
+@njit(cache=True)
+def _nearest(points, rows, head, nxt, alive, used, near, p, fan):
+    """The face nearest to point ``p`` among the faces at its neighbours ``near`` that are
+    in the mesh, and its squared distance; (-1, inf) when there is none."""
+    best, best_d = -1, np.inf
+    px, py, pz = points[p, 0], points[p, 1], points[p, 2]
+    for q in near:
+        if not used[q]:
+            continue
+        for i in range(_fan(q, head, nxt, alive, fan)):
+            f = fan[i]
+            a, b, c = rows[f, 0], rows[f, 1], rows[f, 2]
+            x, y, z = closest_on_triangle(px, py, pz, points[a, 0], points[a, 1], points[a, 2],
+                                          points[b, 0], points[b, 1], points[b, 2], points[c, 0], points[c, 1], points[c, 2])
+            d = (x - px) ** 2 + (y - py) ** 2 + (z - pz) ** 2
+            if d < best_d or (d == best_d and f < best):
+                best, best_d = f, d
+    return best, best_d
+
+
+@njit(cache=True)
+def _angle(ax, ay, az, bx, by, bz):
+    cx, cy, cz = ay * bz - az * by, az * bx - ax * bz, ax * by - ay * bx
+    return np.arctan2(np.sqrt(cx * cx + cy * cy + cz * cz), ax * bx + ay * by + az * bz)
+
+
+@njit(cache=True)
+def _normal(points, a, b, c):
+    ux, uy, uz = points[b, 0] - points[a, 0], points[b, 1] - points[a, 1], points[b, 2] - points[a, 2]
+    vx, vy, vz = points[c, 0] - points[a, 0], points[c, 1] - points[a, 1], points[c, 2] - points[a, 2]
+    return uy * vz - uz * vy, uz * vx - ux * vz, ux * vy - uy * vx
+
+
+@njit(cache=True)
+def _cos_between(points, a, b, c, d, e, f):
+    """Cosine between the normals of faces ``(a, b, c)`` and ``(d, e, f)`` (-1 if one has none)."""
+    x1, y1, z1 = _normal(points, a, b, c)
+    x2, y2, z2 = _normal(points, d, e, f)
+    length = np.sqrt((x1 * x1 + y1 * y1 + z1 * z1) * (x2 * x2 + y2 * y2 + z2 * z2))
+    return (x1 * x2 + y1 * y2 + z1 * z2) / length if length > 0 else -1.0
+
+
+@njit(cache=True)
+def _flip_pays(points, w, u, v, d, fold_cos):
+    """Faces ``(w, u, v)`` and ``(v, u, d)`` turned into ``(w, u, d)`` and ``(w, d, v)`` pay: the
+    angles facing ``u v`` sum above 180 degrees, the new pair folds no more than
+    ``fold_cos`` allows or than the old pair did, and neither new face turns its back on
+    the old pair (a quad that is not convex)."""
+    P, U, V, D = points[w], points[u], points[v], points[d]
+    at_w = _angle(U[0] - P[0], U[1] - P[1], U[2] - P[2], V[0] - P[0], V[1] - P[1], V[2] - P[2])
+    at_d = _angle(U[0] - D[0], U[1] - D[1], U[2] - D[2], V[0] - D[0], V[1] - D[1], V[2] - D[2])
+    if at_w + at_d <= np.pi:
+        return False
+    x1, y1, z1 = _normal(points, w, u, v)
+    x2, y2, z2 = _normal(points, v, u, d)
+    sx, sy, sz = x1 + x2, y1 + y2, z1 + z2
+    for a, b, c in ((w, u, d), (w, d, v)):
+        nx, ny, nz = _normal(points, a, b, c)
+        if nx * sx + ny * sy + nz * sz <= 0:
+            return False
+    old = _cos_between(points, w, u, v, v, u, d)
+    return _cos_between(points, w, u, d, w, d, v) >= min(old, fold_cos)
+
+
+@njit(cache=True)
+def _flip_all(points, rows, alive, head, nxt, count, stack, top, budget, fold_cos, fan):
+    """Flip the edges on ``stack[:top]`` (rows ``face, u, v``: the edge ``u -> v`` of ``face``),
+    and those each flip exposes, to Delaunay where it pays; (the new row count, flips made)."""
+    flips = 0
+    while top > 0 and flips < budget:
+        top -= 1
+        t, u, v = stack[top, 0], stack[top, 1], stack[top, 2]
+        if not alive[t]:
+            continue
+        j = 0 if rows[t, 0] == u else (1 if rows[t, 1] == u else 2)
+        if rows[t, j] != u or rows[t, (j + 1) % 3] != v:
+            continue
+        w = rows[t, (j + 2) % 3]
+        n_u = _fan(u, head, nxt, alive, fan)
+        g, across = -1, 0
+        for i in range(n_u):
+            if fan[i] != t and _holds(rows, fan[i], v):
+                g = fan[i]
+                across += 1
+        if across != 1:
+            continue  # a border edge
+        d = _third(rows, g, u, v)
+        if n_u <= 3 or _fan(v, head, nxt, alive, fan) <= 3:
+            continue  # u or v would keep two faces only
+        w_d = False
+        for i in range(_fan(d, head, nxt, alive, fan)):
+            w_d |= _holds(rows, fan[i], w)
+        if w_d or not _flip_pays(points, w, u, v, d, fold_cos):
+            continue
+        alive[t] = False
+        alive[g] = False
+        a = count
+        count = _add(rows, alive, head, nxt, count, w, u, d)
+        count = _add(rows, alive, head, nxt, count, w, d, v)
+        if top + 4 > stack.shape[0]:
+            grown = np.empty((2 * stack.shape[0] + 4, 3), np.int64)
+            grown[:top] = stack[:top]
+            stack = grown
+        for x, y, z in ((a, w, u), (a, u, d), (a + 1, d, v), (a + 1, v, w)):
+            stack[top, 0], stack[top, 1], stack[top, 2] = x, y, z
+            top += 1
+        flips += 1
+    return count, flips
+
+
+@njit(cache=True)
+def _insert_all(points, faces, near, candidates, flip_first, fold_cos, flips_per_edge):
+    """Kernel of :func:`insert_points` (``near``: the neighbour table without self);
+    (faces, points inserted, flips made)."""
+    n, m, c = points.shape[0], faces.shape[0], candidates.shape[0]
+    budget = flips_per_edge * 3 * (c + flip_first.shape[0]) + 1
+    capacity = m + 3 * c + 2 * budget
+    rows = np.empty((capacity, 3), np.int64)
+    alive = np.zeros(capacity, np.bool_)
+    head = np.full(n, -1, np.int64)
+    nxt = np.empty(3 * capacity, np.int64)
+    used = np.zeros(n, np.bool_)
+    count = 0
+    for f in range(m):
+        count = _add(rows, alive, head, nxt, count, faces[f, 0], faces[f, 1], faces[f, 2])
+        used[faces[f, 0]] = used[faces[f, 1]] = used[faces[f, 2]] = True
+    fan = np.empty(_FAN, np.int64)
+    stack = np.empty((max(3 * flip_first.shape[0], 16), 3), np.int64)
+    top = 0
+    for f in flip_first:
+        for j in range(3):
+            stack[top, 0], stack[top, 1], stack[top, 2] = f, rows[f, j], rows[f, (j + 1) % 3]
+            top += 1
+    count, flips = _flip_all(points, rows, alive, head, nxt, count, stack, top, budget, fold_cos, fan)
+    waiting = candidates.copy()
+    inserted = 0
+    while waiting.shape[0] > 0:
+        dist = np.empty(waiting.shape[0])
+        for i in range(waiting.shape[0]):
+            dist[i] = _nearest(points, rows, head, nxt, alive, used, near[waiting[i]], waiting[i], fan)[1]
+        order = np.argsort(dist, kind="mergesort")
+        ready = 0
+        for i in order:
+            if dist[i] == np.inf:
+                break
+            p = waiting[i]
+            f = _nearest(points, rows, head, nxt, alive, used, near[p], p, fan)[0]
+            a, b, cc = rows[f, 0], rows[f, 1], rows[f, 2]
+            alive[f] = False
+            first = count
+            count = _add(rows, alive, head, nxt, count, p, a, b)
+            count = _add(rows, alive, head, nxt, count, p, b, cc)
+            count = _add(rows, alive, head, nxt, count, p, cc, a)
+            for j in range(3):
+                stack[j, 0], stack[j, 1], stack[j, 2] = first + j, rows[first + j, 1], rows[first + j, 2]
+            count, done = _flip_all(points, rows, alive, head, nxt, count, stack, 3, budget - flips, fold_cos, fan)
+            flips += done
+            used[p] = True
+            inserted += 1
+            ready += 1
+        if ready == 0:
+            break
+        waiting = waiting[~used[waiting]]
+    return rows[:count][alive[:count]], inserted, flips
