@@ -3,9 +3,9 @@
 Run: ``./dev python -m benchmarks.bench_reconstruct [--repeats 5] [--poisson] [--quick] [--inputs NAME ...]``.
 
 Inputs: the vertices used by the faces of Stanford's bunny (``bun_zipper.ply``), the
-Georgia Tech horse and the dragon (``dragon_vrip_res4.obj``) from ``../shared/data``
-(``--inputs igea`` runs the 134,345-vertex Igea head scan instead, ``--inputs bunny horse
-dragon igea`` all four);
+Georgia Tech horse, the Igea head scan and the dragon (``dragon_small.obj``) from
+``../shared/data``, the issue's four (``--inputs dragon`` runs ``dragon_vrip_res4.obj``;
+``--inputs`` also takes paths of other meshes, e.g. models the project has not seen);
 each reference mesh is the quality yardstick. Timed, interleaved per repeat, median of
 ``--repeats``:
 
@@ -40,9 +40,10 @@ INPUTS = {
     "bunny": "bunny/reconstruction/bun_zipper.ply",
     "horse": "horse/horse.ply",
     "dragon": "dragon/dragon_vrip_res4.obj",
+    "dragon_small": "dragon/dragon_small.obj",
     "igea": "igea/igea.ply",
 }
-GOAL_INPUTS = ("bunny", "horse", "dragon")  # the ones the issue sets goals on, the default
+GOAL_INPUTS = ("bunny", "horse", "igea", "dragon_small")  # the ones the issue sets goals on, the default
 
 
 def _load(name):
@@ -50,7 +51,7 @@ def _load(name):
     from scanmesh import read
     from scanmesh.geometry import Mesh
 
-    ref = read(DATA / INPUTS[name])
+    ref = read(DATA / INPUTS[name] if name in INPUTS else Path(name))
     used = np.unique(ref.faces)
     remap = np.full(len(ref.vertices), -1)
     remap[used] = np.arange(len(used))
@@ -98,6 +99,8 @@ def _quality(mesh, ref):
 
     q, c = quality(mesh), compare(mesh, ref).as_dict()
     return {
+        "unused": len(ref.vertices) - int(np.count_nonzero(np.bincount(mesh.faces.ravel(), minlength=len(ref.vertices)))),
+        "components": q.components,
         "faces": q.faces,
         "faces_vs_ref": q.faces / len(ref.faces) - 1,
         "boundary": q.boundary_edges,
@@ -131,7 +134,7 @@ def main(argv=None):
     parser.add_argument("--repeats", type=int, default=5)
     parser.add_argument("--poisson", action="store_true", help="also Open3D screened Poisson (depth 8), once")
     parser.add_argument("--quick", action="store_true", help="bunny only, 3 repeats")
-    parser.add_argument("--inputs", nargs="*", default=None, choices=list(INPUTS), help=f"default: {' '.join(GOAL_INPUTS)}")
+    parser.add_argument("--inputs", nargs="*", default=None, help=f"names ({', '.join(INPUTS)}) or mesh paths; default: {' '.join(GOAL_INPUTS)}")
     args = parser.parse_args(argv)
     names = args.inputs or (["bunny"] if args.quick else list(GOAL_INPUTS))
     repeats = 3 if args.quick else args.repeats
@@ -188,15 +191,16 @@ def main(argv=None):
     for name, n, a, b, c, d in speed:
         r1 = f"{a / b:.2f}x" if b else "—"
         r2 = f"{c / d:.2f}x" if d else "—"
-        print(f"| {name} | {n:,} | {fmt_time(a)} | {fmt_time(b)} | {r1} | {fmt_time(c)} | {fmt_time(d)} | {r2} |")
+        print(f"| {Path(name).stem} | {n:,} | {fmt_time(a)} | {fmt_time(b)} | {r1} | {fmt_time(c)} | {fmt_time(d)} | {r2} |")
     print(
-        "\n| input | method | faces (vs ref) | boundary edges | non-manifold edges / vertices "
+        "\n| input | method | faces (vs ref) | points unused | components | boundary edges | non-manifold edges / vertices "
         "| Delaunay-recoverable recovered | all reference faces recovered | Hausdorff | mean to / from ref |"
     )
-    print("|---|---|---|---|---|---|---|---|---|")
+    print("|---|---|---|---|---|---|---|---|---|---|---|")
     for name, method, q in quality:
         rec, rec_all = ("—" if x is None else f"{100 * x:.2f}%" for x in (q["recovered"], q["recovered_all"]))
-        print(f"| {name} | {method} | {q['faces']:,} ({100 * q['faces_vs_ref']:+.2f}%) | {q['boundary']} | {q['nm_edges']} / {q['nm_vertices']} | "
+        print(f"| {Path(name).stem} | {method} | {q['faces']:,} ({100 * q['faces_vs_ref']:+.2f}%) | {q['unused']} | {q['components']} | "
+              f"{q['boundary']} | {q['nm_edges']} / {q['nm_vertices']} | "
               f"{rec} | {rec_all} | {q['hausdorff']:.3f}% | {q['mean_to']:.5f}% / {q['mean_from']:.5f}% |")
     cold, warm = first_call_seconds(_FIRST_CALL, runs=3)
     print(f"\nnumba: first call (5k-point sphere) with an empty cache (compile) {cold:.1f} s; fresh process, warm cache {warm:.2f} s")

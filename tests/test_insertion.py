@@ -90,13 +90,21 @@ def test_a_point_off_the_surface_joins_it_and_the_mesh_stays_a_closed_oriented_m
     assert sum(4 in f for f in out.tolist()) == 4
 
 
-def test_a_point_with_no_mesh_near_is_reported_not_placed():
-    points = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0], [50, 50, 50], [51, 50, 50]], dtype=np.float64)
-    faces = np.array([[0, 1, 2]])
-    nbr = np.array([[0, 1], [1, 0], [2, 0], [3, 4], [4, 3]])  # 3 and 4: only each other near
+def test_points_whose_neighbours_have_no_face_are_placed_by_the_mesh_points_nearest():
+    # 3 and 4 list only each other as neighbours: the mesh's nearest points stand in
+    points = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0], [0.3, 0.3, 0.5], [0.2, 0.3, 0.6]], dtype=np.float64)
+    faces = np.array([[0, 1, 2], [0, 2, 1]])
+    nbr = np.array([[0, 1], [1, 0], [2, 0], [3, 4], [4, 3]])
     out, report = insert_points(points, faces, nbr, np.array([3, 4]))
-    assert report.inserted == 0 and report.left_out == {"isolated": 2}
-    assert _keys(out) == _keys(faces)
+    assert report.inserted == 2 and not report.left_out
+    assert set(np.unique(out).tolist()) == {0, 1, 2, 3, 4} and mesh_topology.is_consistently_oriented(out)
+    assert len(mesh_topology.boundary_edges(out)) == 0
+
+
+def test_points_and_no_mesh_are_reported_isolated():
+    points = np.eye(3)
+    out, report = insert_points(points, np.empty((0, 3), np.int64), np.array([[0, 1], [1, 0], [2, 0]]), np.array([0, 1, 2]))
+    assert len(out) == 0 and report.inserted == 0 and report.left_out == {"isolated": 3}
 
 
 def _thin_ellipsoid(n: int, axes, seed: int) -> np.ndarray:

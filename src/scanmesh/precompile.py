@@ -158,10 +158,13 @@ def _surface_back(folder: Path) -> None:
     into it, with the argument types the reconstruction gives them (writable float64
     points, int64 faces from the rings, float64 priorities); then a vertex whose kept
     faces fall into two fans only after a first pruning pass (the repair's second pass,
-    which real scans reach and the synthetic inputs do not). Needs no inputs."""
+    which real scans reach and the synthetic inputs do not); vertex 0 put back into the
+    filled hole. Needs no inputs."""
     import numpy as np
+    from scipy.spatial import cKDTree
 
     from .reconstruction.holes import fill_holes
+    from .reconstruction.insertion import insert_points
     from .reconstruction.repair import longest_edges_squared, make_manifold
     from .synthetic import Blob
 
@@ -169,7 +172,9 @@ def _surface_back(folder: Path) -> None:
     vertices = np.array(mesh.vertices, dtype=np.float64)
     faces = np.asarray(mesh.faces, dtype=np.int64)[np.all(mesh.faces != 0, axis=1)]  # a hole at vertex 0
     kept, _ = make_manifold(vertices, faces, priority=-longest_edges_squared(vertices, faces))
-    fill_holes(vertices, kept, checked=True)
+    filled, _ = fill_holes(vertices, kept, checked=True)
+    nbr = cKDTree(vertices).query(vertices, k=8)[1]
+    insert_points(vertices, filled, nbr, np.array([0]), np.arange(len(kept), len(filled)))
     vertices = np.random.default_rng(2).normal(size=(10, 3))
     faces = np.array([[0, 1, 2], [0, 2, 3], [0, 3, 4], [0, 5, 6], [5, 0, 8], [6, 5, 7], [5, 8, 9]])
     make_manifold(vertices, faces)

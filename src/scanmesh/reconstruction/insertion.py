@@ -18,6 +18,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 from numba import njit
+from scipy.spatial import cKDTree
 
 from ..metrics.distance import closest_on_triangle
 
@@ -32,8 +33,8 @@ FLIPS_PER_EDGE = 8
 @dataclass(eq=False)
 class InsertionReport:
     """What :func:`insert_points` did: ``inserted`` points, ``flips`` made, and
-    ``left_out``, the points it could not place: ``"isolated"`` (no mesh face around its
-    nearest neighbours, nor around the points placed meanwhile)."""
+    ``left_out``, the points it could not place: ``"isolated"`` (the mesh has no face at
+    all)."""
 
     inserted: int = 0
     flips: int = 0
@@ -50,20 +51,40 @@ def insert_points(points: np.ndarray, faces: np.ndarray, nbr: np.ndarray, candid
     ``nbr (n, k) int64``: each point's nearest neighbours, itself first. ``flip_first``:
     faces (indices into ``faces``) whose edges are flipped to Delaunay before (hole fills).
     Points are taken nearest to the mesh first, so a cluster of them grows in from its rim;
-    a point with no face near waits for its neighbours. A new face array (``faces``' dtype):
-    the surviving faces in their order, then the new ones."""
+    a point with no face near waits for its neighbours, and when none of those comes, its
+    nearest points in the mesh stand in for them. A new face array (``faces``' dtype): the
+    surviving faces in their order, then the new ones."""
     report = InsertionReport()
     first = np.empty(0, np.int64) if flip_first is None else np.asarray(flip_first, np.int64)
+    if not len(faces) and len(candidates):
+        report.left_out["isolated"] = len(candidates)
     if (not len(candidates) and not len(first)) or not len(faces):
         return faces, report
-    out, inserted, flips = _insert_all(
-        np.ascontiguousarray(points, dtype=np.float64), np.ascontiguousarray(faces, dtype=np.int64),
-        np.ascontiguousarray(nbr[:, 1:], dtype=np.int64), np.asarray(candidates, np.int64), first,
-        np.cos(np.radians(MAX_FOLD_DEGREES)), FLIPS_PER_EDGE,
-    )
-    report.inserted, report.flips = int(inserted), int(flips)
-    if inserted < len(candidates):
-        report.left_out["isolated"] = int(len(candidates) - inserted)
+    points = np.ascontiguousarray(points, dtype=np.float64)
+    near = np.ascontiguousarray(nbr[:, 1:], dtype=np.int64)
+    fold = np.cos(np.radians(MAX_FOLD_DEGREES))
+    out, inserted, flips = _insert_all(points, np.ascontiguousarray(faces, dtype=np.int64), near,
+                                       np.asarray(candidates, np.int64), first, fold, FLIPS_PER_EDGE)
+    left = np.asarray(candidates, np.int64)
+    while True:
+        report.inserted += int(inserted)
+        report.flips += int(flips)
+        used = np.zeros(len(points), np.bool_)
+        used[out.reshape(-1)] = True
+        left = left[~used[left]]
+        if not len(left) or not len(out):
+            break
+        # what is left has no face among its nearest neighbours, however many were placed:
+        # its nearest points in the mesh stand in for them
+        mesh_points = np.flatnonzero(used)
+        k = min(near.shape[1], len(mesh_points))
+        stand_in = near.copy()
+        stand_in[left] = mesh_points[cKDTree(points[mesh_points]).query(points[left], k=k)[1].reshape(len(left), k)][:, np.arange(near.shape[1]) % k]
+        out, inserted, flips = _insert_all(points, out, stand_in, left, np.empty(0, np.int64), fold, FLIPS_PER_EDGE)
+        if not inserted:
+            break
+    if len(left):
+        report.left_out["isolated"] = len(left)
     return out.astype(faces.dtype), report
 
 

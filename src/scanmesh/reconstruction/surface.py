@@ -32,6 +32,7 @@ from scanmesh.normals import orient_by_tree, pca_normals
 from scanmesh.progress import Progress
 from scanmesh.reconstruction.holes import fill_holes
 from scanmesh.reconstruction.insertion import insert_points
+from scanmesh.reconstruction.pieces import broken_pieces
 from scanmesh.reconstruction.repair import longest_edges_squared, make_manifold
 from scanmesh.reconstruction.tangent_delaunay import MAX_NORMAL_ANGLE, tangent_delaunay
 from scanmesh.working_scale import to_working
@@ -177,6 +178,7 @@ def reconstruct_surface(
     with Progress("manifold repair", quiet=quiet):
         faces, repair_report = make_manifold(upts, td.faces, priority=_priority(upts, td.faces, td.votes))
     faces, dropped_components = _without_tiny_components(faces, min_component_share, repair_report.component)
+    faces, dropped_pieces = _without_pieces(upts, faces, spacing)
     seconds["repair"] = time.perf_counter() - t0
 
     t0 = time.perf_counter()
@@ -209,6 +211,7 @@ def reconstruct_surface(
         "rings_open": int((~td.rings.closed).sum()),
         "faces_dropped_by_repair": int(repair_report.dropped),
         "components_dropped": dropped_components,
+        "pieces_dropped": dropped_pieces,
         "consolidated": int(consolidate),
         "displacement_mean": float(moved.mean()),
         "displacement_max": float(moved.max()),
@@ -304,6 +307,18 @@ def _without_tiny_components(faces: np.ndarray, share: float, label: np.ndarray 
     if not tiny.any():
         return faces, []
     return faces[~tiny[label]], sorted(size[tiny].tolist(), reverse=True)
+
+
+def _without_pieces(points: np.ndarray, faces: np.ndarray, spacing: np.ndarray) -> tuple[np.ndarray, list[int]]:
+    """``faces`` without the pieces broken from another component (:func:`broken_pieces`;
+    their points are put back later), and the face counts of those dropped (largest first)."""
+    if not len(faces):
+        return faces, []
+    label, count = face_components(faces)
+    if count < 2:
+        return faces, []
+    piece = broken_pieces(faces, label, points, spacing)
+    return faces[~piece], sorted(np.bincount(label[piece]).compress(np.bincount(label[piece]) > 0).tolist(), reverse=True)
 
 
 def _priority(pts: np.ndarray, faces: np.ndarray, votes: np.ndarray) -> np.ndarray:
