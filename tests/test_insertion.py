@@ -137,3 +137,43 @@ def test_shared_models_use_every_point(shared_data, path):
     assert mesh.metadata["unused_vertices"] == 0
     assert mesh.metadata["points_inserted"] > 0 and mesh.metadata["points_left_out"] == {}
     assert q.boundary_edges == 0 and q.nonmanifold_edges == 0 and q.nonmanifold_vertices == 0
+
+
+def _sphere_cut(band: float):
+    """An icosphere (radius 1) without the faces touching the band |z| < ``band``: a cap
+    above and one below, each a component bounded by a loop, 2 band widths apart."""
+    from scanmesh.synthetic import Sphere
+
+    mesh = Sphere().truth_mesh(32)
+    v, f = np.asarray(mesh.vertices), np.asarray(mesh.faces, dtype=np.int64)
+    keep = ~(np.abs(v[f, 2]) < band).any(axis=1)
+    return v, f[keep], v[f[keep]].mean(axis=1)[:, 2] > 0
+
+
+def test_a_piece_across_a_band_is_found_and_a_part_of_its_own_is_not():
+    from scanmesh.mesh_topology import face_components
+    from scanmesh.reconstruction.pieces import broken_pieces
+
+    v, f, upper = _sphere_cut(0.1)
+    spacing = np.full(len(v), np.median(np.linalg.norm(v[f[:, 0]] - v[f[:, 1]], axis=1)))
+    f = np.concatenate([f[upper], f[~upper][: (~upper).sum() // 2 * 2]])  # the lower cap is the smaller
+    labels, count = face_components(f)
+    assert count == 2
+    piece = broken_pieces(f, labels, v, spacing)
+    lower = v[f].mean(axis=1)[:, 2] < 0
+    assert piece[lower].all() and not piece[~lower].any()
+    # the same lower cap far away is a part of its own
+    far = v + np.array([10.0, 0, 0])
+    both = np.concatenate([v, far])
+    f2 = np.concatenate([f[~lower], f[lower] + len(v)])
+    labels2, _ = face_components(f2)
+    assert not broken_pieces(f2, labels2, both, np.concatenate([spacing, spacing])).any()
+
+
+def test_a_surface_broken_across_a_band_comes_back_in_one_piece():
+    # the cut icosphere's vertices, less a few: the reconstruction of points all around a
+    # sphere is one closed component with every point in it
+    v, _, _ = _sphere_cut(0.1)
+    mesh = reconstruct_surface(v, quiet=True)
+    q = quality(mesh)
+    assert q.components == 1 and q.boundary_edges == 0 and mesh.metadata["unused_vertices"] == 0
