@@ -115,12 +115,16 @@ def _thin_ellipsoid(n: int, axes, seed: int) -> np.ndarray:
 
 def test_a_disc_thinner_than_its_sampling_keeps_every_point():
     # 4000 points on an ellipsoid 0.05 thick and 2 wide (spacing ~0.04): the tangent rings
-    # fail along the rim (964 faces dropped by repair); every point is in a face afterwards
+    # fail along the rim (964 faces dropped by repair, 9 components and 1,618 boundary edges
+    # left before the points were put back and the pieces dropped); every point is in a face
+    # of one closed surface afterwards (measured: 464 points put back; genus 7, handles
+    # across the rim)
     pts = _thin_ellipsoid(4000, (1.0, 1.0, 0.05), 1)
     mesh = reconstruct_surface(pts, quiet=True)
     q = quality(mesh)
     assert mesh.metadata["unused_vertices"] == 0 and mesh.metadata["points_inserted"] > 100
     assert q.nonmanifold_edges == 0 and q.nonmanifold_vertices == 0
+    assert q.components == 1 and q.boundary_edges == 0
     assert mesh_topology.is_consistently_oriented(mesh.faces)
 
 
