@@ -15,6 +15,12 @@ from scanmesh.reconstruction.insertion import insert_points
 from scanmesh.reconstruction.surface import reconstruct_surface
 
 
+def _spacing(points) -> np.ndarray:
+    """Each point's mean distance to its 6 nearest (or all, when fewer)."""
+    k = min(7, len(points))
+    return cKDTree(points).query(points, k=k)[0][:, 1:].mean(axis=1)
+
+
 def _keys(faces) -> set:
     """Faces as rotation-free keys (lowest vertex first), orientation kept."""
     out = set()
@@ -58,7 +64,7 @@ def test_points_put_back_into_a_plane_give_its_delaunay_triangulation(seed, remo
     # of points in general position
     points, delaunay, filled, n_kept, gone = _planar_case(seed, 300, removed)
     nbr = cKDTree(points).query(points, k=12)[1]
-    out, report = insert_points(points, filled, nbr, gone, np.arange(n_kept, len(filled)))
+    out, report = insert_points(points, filled, nbr, gone, _spacing(points), np.arange(n_kept, len(filled)))
     assert report.inserted == len(gone) and not report.left_out
     assert _keys(out) == _keys(delaunay)
 
@@ -71,7 +77,7 @@ def test_a_cluster_of_points_grows_in_from_its_rim():
     kept = delaunay[~np.isin(delaunay, gone).any(axis=1)]
     filled, _ = fill_holes(points, kept, max_edges=50)
     nbr = cKDTree(points).query(points, k=8)[1]
-    out, report = insert_points(points, filled, nbr, gone, np.arange(len(kept), len(filled)))
+    out, report = insert_points(points, filled, nbr, gone, _spacing(points), np.arange(len(kept), len(filled)))
     assert report.inserted == 30
     assert _keys(out) == _keys(delaunay)
 
@@ -82,7 +88,7 @@ def test_a_point_off_the_surface_joins_it_and_the_mesh_stays_a_closed_oriented_m
     points = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0], [0, 0, 1], [0.3, 0.3, -0.2]], dtype=np.float64)
     faces = np.array([[0, 2, 1], [0, 1, 3], [1, 2, 3], [0, 3, 2]])
     nbr = cKDTree(points).query(points, k=5)[1]
-    out, report = insert_points(points, faces, nbr, np.array([4]))
+    out, report = insert_points(points, faces, nbr, np.array([4]), _spacing(points))
     assert report.inserted == 1
     assert len(out) == 6 and mesh_topology.is_consistently_oriented(out)
     assert len(mesh_topology.boundary_edges(out)) == 0
@@ -95,7 +101,7 @@ def test_points_whose_neighbours_have_no_face_are_placed_by_the_mesh_points_near
     points = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0], [0.3, 0.3, 0.5], [0.2, 0.3, 0.6]], dtype=np.float64)
     faces = np.array([[0, 1, 2], [0, 2, 1]])
     nbr = np.array([[0, 1], [1, 0], [2, 0], [3, 4], [4, 3]])
-    out, report = insert_points(points, faces, nbr, np.array([3, 4]))
+    out, report = insert_points(points, faces, nbr, np.array([3, 4]), _spacing(points))
     assert report.inserted == 2 and not report.left_out
     assert set(np.unique(out).tolist()) == {0, 1, 2, 3, 4} and mesh_topology.is_consistently_oriented(out)
     assert len(mesh_topology.boundary_edges(out)) == 0
@@ -103,7 +109,7 @@ def test_points_whose_neighbours_have_no_face_are_placed_by_the_mesh_points_near
 
 def test_points_and_no_mesh_are_reported_isolated():
     points = np.eye(3)
-    out, report = insert_points(points, np.empty((0, 3), np.int64), np.array([[0, 1], [1, 0], [2, 0]]), np.array([0, 1, 2]))
+    out, report = insert_points(points, np.empty((0, 3), np.int64), np.array([[0, 1], [1, 0], [2, 0]]), np.array([0, 1, 2]), np.ones(3))
     assert len(out) == 0 and report.inserted == 0 and report.left_out == {"isolated": 3}
 
 
@@ -143,41 +149,86 @@ def test_shared_models_use_every_point(shared_data, path):
     assert q.boundary_edges == 0 and q.nonmanifold_edges == 0 and q.nonmanifold_vertices == 0
 
 
-def _sphere_cut(band: float):
-    """An icosphere (radius 1) without the faces touching the band |z| < ``band``: a cap
-    above and one below, each a component bounded by a loop, 2 band widths apart."""
-    from scanmesh.synthetic import Sphere
-
-    mesh = Sphere().truth_mesh(32)
-    v, f = np.asarray(mesh.vertices), np.asarray(mesh.faces, dtype=np.int64)
-    keep = ~(np.abs(v[f, 2]) < band).any(axis=1)
-    return v, f[keep], v[f[keep]].mean(axis=1)[:, 2] > 0
-
-
 def test_a_piece_across_a_band_is_found_and_a_part_of_its_own_is_not():
+    # an icosphere cut across z = -0.95: the cap below (0.6% of the faces) is a piece a band
+    # away from the rest; the same cap far away is a part of its own
     from scanmesh.mesh_topology import face_components
     from scanmesh.reconstruction.pieces import broken_pieces
+    from scanmesh.synthetic import Sphere
 
-    v, f, upper = _sphere_cut(0.1)
+    mesh = Sphere().truth_mesh(128)
+    v, f = np.asarray(mesh.vertices), np.asarray(mesh.faces, dtype=np.int64)
+    z = v[f, 2]
+    top, cap = (z > -0.95).all(axis=1), (z < -0.98).all(axis=1)
     spacing = np.full(len(v), np.median(np.linalg.norm(v[f[:, 0]] - v[f[:, 1]], axis=1)))
-    f = np.concatenate([f[upper], f[~upper][: (~upper).sum() // 2 * 2]])  # the lower cap is the smaller
-    labels, count = face_components(f)
-    assert count == 2
-    piece = broken_pieces(f, labels, v, spacing)
-    lower = v[f].mean(axis=1)[:, 2] < 0
-    assert piece[lower].all() and not piece[~lower].any()
-    # the same lower cap far away is a part of its own
-    far = v + np.array([10.0, 0, 0])
-    both = np.concatenate([v, far])
-    f2 = np.concatenate([f[~lower], f[lower] + len(v)])
-    labels2, _ = face_components(f2)
-    assert not broken_pieces(f2, labels2, both, np.concatenate([spacing, spacing])).any()
+    faces = np.concatenate([f[top], f[cap]])
+    labels, count = face_components(faces)
+    assert count == 2 and cap.sum() < 0.01 * len(faces)
+    piece = broken_pieces(faces, labels, v, spacing)
+    assert piece[top.sum():].all() and not piece[:top.sum()].any()
+    both = np.concatenate([v, v + np.array([10.0, 0, 0])])
+    apart = np.concatenate([f[top], f[cap] + len(v)])
+    assert not broken_pieces(apart, face_components(apart)[0], both, np.concatenate([spacing, spacing])).any()
 
 
-def test_a_surface_broken_across_a_band_comes_back_in_one_piece():
-    # the cut icosphere's vertices, less a few: the reconstruction of points all around a
-    # sphere is one closed component with every point in it
-    v, _, _ = _sphere_cut(0.1)
-    mesh = reconstruct_surface(v, quiet=True)
+def test_dragon_pieces_come_back_into_one_surface(shared_data):
+    """dragon_small: repair left a 47-face piece of a thin part 1.5 spacings from the surface
+    it broke from; measured 2026-12-25: one closed component after (its reference has a
+    second one, a 6-face shell on 4 vertices)."""
+    from scanmesh import read
+
+    ref = read(shared_data / "dragon" / "dragon_small.obj")
+    mesh = reconstruct_surface(ref.vertices[np.unique(ref.faces)], quiet=True)
     q = quality(mesh)
-    assert q.components == 1 and q.boundary_edges == 0 and mesh.metadata["unused_vertices"] == 0
+    assert mesh.metadata["pieces_dropped"] and q.components == 1 and q.boundary_edges == 0
+
+
+@pytest.mark.parametrize("shape", ["disc", "height field"])
+def test_an_open_sheet_keeps_its_rim(shape):
+    # regression: with no edge limit on holes, the rim of a flat sheet was capped by a fill
+    # lying on the sheet's own points (a closed double cover)
+    rng = np.random.default_rng(0)
+    if shape == "disc":
+        r, t = np.sqrt(rng.random(3000)), rng.random(3000) * 2 * np.pi
+        pts = np.column_stack([r * np.cos(t), r * np.sin(t), np.zeros(3000)])
+    else:
+        x, y = (a.ravel() for a in np.meshgrid(np.linspace(-1, 1, 60), np.linspace(-1, 1, 60)))
+        pts = np.column_stack([x, y, 0.05 * np.sin(3 * x)]) + rng.normal(scale=1e-4, size=(3600, 3))
+    mesh = reconstruct_surface(pts, quiet=True)
+    q = quality(mesh)
+    assert q.components == 1 and q.boundary_loops == 1 and q.boundary_edges > 40
+    assert mesh.metadata["unscanned_loops_open"] == [q.boundary_edges]
+
+
+def _degenerate(points, faces) -> int:
+    f = np.asarray(faces)
+    return int((np.linalg.norm(np.cross(points[f[:, 1]] - points[f[:, 0]], points[f[:, 2]] - points[f[:, 0]]), axis=1) == 0).sum())
+
+
+@pytest.mark.parametrize("on", ["inner edge", "border edge"])
+def test_a_point_on_an_edge_splits_the_edge(on):
+    # a square of two triangles; the point at the middle of the diagonal (inner) or of a side
+    points = np.array([[0, 0, 0], [1, 0, 0], [1, 1, 0], [0, 1, 0], [0.5, 0.5, 0] if on == "inner edge" else [0.5, 0, 0]], dtype=np.float64)
+    faces = np.array([[0, 1, 2], [0, 2, 3]])
+    nbr = cKDTree(points).query(points, k=5)[1]
+    out, report = insert_points(points, faces, nbr, np.array([4]), _spacing(points))
+    assert report.inserted == 1 and _degenerate(points, out) == 0
+    assert len(out) == (4 if on == "inner edge" else 3) and mesh_topology.is_consistently_oriented(out)
+    assert np.isclose(np.abs(np.cross(points[out[:, 1]] - points[out[:, 0]], points[out[:, 2]] - points[out[:, 0]])[:, 2]).sum(), 2.0)
+
+
+def test_a_point_far_from_the_mesh_is_an_outlier_and_stays_out():
+    points, delaunay, _, _, _ = _planar_case(3, 200, 1)
+    points = np.concatenate([points, [[0.0, 0.0, 5.0]]])  # ~50 spacings above the disc
+    nbr = cKDTree(points).query(points, k=8)[1]
+    out, report = insert_points(points, delaunay, nbr, np.array([len(points) - 1]), _spacing(points))
+    assert report.inserted == 0 and report.left_out == {"outlier": 1} and _keys(out) == _keys(delaunay)
+
+
+def test_bad_tables_are_refused():
+    points = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0], [0.2, 0.2, 0.1]], dtype=np.float64)
+    faces = np.array([[0, 1, 2]])
+    with pytest.raises(ValueError, match="neighbour indices"):
+        insert_points(points, faces, np.array([[0, 4], [1, 0], [2, 0], [3, 0]]), np.array([3]), np.ones(4))
+    with pytest.raises(ValueError, match="in no face"):
+        insert_points(points, faces, np.array([[0, 1], [1, 0], [2, 0], [3, 0]]), np.array([0]), np.ones(4))

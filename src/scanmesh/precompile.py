@@ -173,8 +173,8 @@ def _surface_back(folder: Path) -> None:
     faces = np.asarray(mesh.faces, dtype=np.int64)[np.all(mesh.faces != 0, axis=1)]  # a hole at vertex 0
     kept, _ = make_manifold(vertices, faces, priority=-longest_edges_squared(vertices, faces))
     filled, _ = fill_holes(vertices, kept, checked=True)
-    nbr = cKDTree(vertices).query(vertices, k=8)[1]
-    insert_points(vertices, filled, nbr, np.array([0]), np.arange(len(kept), len(filled)))
+    dist, nbr = cKDTree(vertices).query(vertices, k=8)
+    insert_points(vertices, filled, nbr, np.array([0]), dist[:, 1:7].mean(axis=1), np.arange(len(kept), len(filled)))
     vertices = np.random.default_rng(2).normal(size=(10, 3))
     faces = np.array([[0, 1, 2], [0, 2, 3], [0, 3, 4], [0, 5, 6], [5, 0, 8], [6, 5, 7], [5, 8, 9]])
     make_manifold(vertices, faces)

@@ -21,6 +21,7 @@ from numba import njit
 from scipy.spatial import cKDTree
 
 from ..metrics.distance import closest_on_triangle
+from ..predicates import orient2d_xy
 
 # a flip may leave the two faces at the edge at most this far from coplanar, or no farther
 # apart than they were
@@ -28,67 +29,88 @@ MAX_FOLD_DEGREES = 30.0
 # flips allowed per edge handed to the flipping (each flip makes the angles facing an edge
 # sum to less; the bound guards against rounding cycles on a curved surface)
 FLIPS_PER_EDGE = 8
+# a point farther from the mesh, when its turn comes, than this many spacings of its
+# neighbours (the median over its 6 nearest points of their mean distance to their own 6
+# nearest) is an outlier and stays out: a stray return lies far from points that lie close
+# together; a point in a sparsely sampled part is as far from its neighbours as they are
+# from theirs. Measured 2026-12-25: the
+# points left out on the shared models lay at most 4.2 spacings from the mesh (dragon_small)
+OUTLIER_SPACINGS = 8.0
 
 
 @dataclass(eq=False)
 class InsertionReport:
     """What :func:`insert_points` did: ``inserted`` points, ``flips`` made, and
-    ``left_out``, the points it could not place: ``"isolated"`` (the mesh has no face at
-    all)."""
+    ``left_out``, the points it did not place, by reason: ``"outlier"`` (farther than
+    :data:`OUTLIER_SPACINGS` spacings from the mesh when its turn came),
+    ``"degenerate"`` (every face near it lies on a line with it), ``"isolated"`` (the mesh
+    has no face at all)."""
 
     inserted: int = 0
     flips: int = 0
     left_out: dict = field(default_factory=dict)
 
-    def as_dict(self) -> dict:
-        return {"inserted": self.inserted, "flips": self.flips, "left_out": dict(self.left_out)}
-
 
 def insert_points(points: np.ndarray, faces: np.ndarray, nbr: np.ndarray, candidates: np.ndarray,
-                  flip_first: np.ndarray | None = None) -> tuple[np.ndarray, InsertionReport]:
+                  spacing: np.ndarray, flip_first: np.ndarray | None = None) -> tuple[np.ndarray, InsertionReport]:
     """``faces (m, 3)`` of an oriented manifold through ``points (n, 3) float64`` with each
-    point of ``candidates`` (ascending indices in no face) inserted, and what was done.
-    ``nbr (n, k) int64``: each point's nearest neighbours, itself first. ``flip_first``:
+    point of ``candidates`` (distinct indices in no face) inserted, and what was done.
+    ``nbr (n, k) int64``: each point's nearest neighbours, itself first; ``spacing (n,)``:
+    each point's mean distance to its 6 nearest (the outlier rule's unit, taken over a
+    point's neighbours). ``flip_first``:
     faces (indices into ``faces``) whose edges are flipped to Delaunay before (hole fills).
     Points are taken nearest to the mesh first, so a cluster of them grows in from its rim;
     a point with no face near waits for its neighbours, and when none of those comes, its
-    nearest points in the mesh stand in for them. A new face array (``faces``' dtype): the
-    surviving faces in their order, then the new ones."""
+    nearest points in the mesh stand in for them. A point on an edge splits the edge. A new
+    face array (``faces``' dtype): the surviving faces in their order, then the new ones."""
+    points = np.ascontiguousarray(points, dtype=np.float64)
+    candidates = np.asarray(candidates, np.int64)
+    near = np.ascontiguousarray(nbr[:, 1:], dtype=np.int64)
+    n = len(points)
+    if near.size and (near.min() < 0 or near.max() >= n):
+        raise ValueError(f"insert_points: neighbour indices must lie in [0, {n}), got {near.min()} .. {near.max()}")
+    if len(candidates) and (len(np.unique(candidates)) != len(candidates) or np.isin(candidates, faces).any()):
+        raise ValueError("insert_points: the candidates must be distinct points that are in no face")
     report = InsertionReport()
     first = np.empty(0, np.int64) if flip_first is None else np.asarray(flip_first, np.int64)
-    if not len(faces) and len(candidates):
-        report.left_out["isolated"] = len(candidates)
-    if (not len(candidates) and not len(first)) or not len(faces):
+    if not len(faces):
+        if len(candidates):
+            report.left_out["isolated"] = len(candidates)
         return faces, report
-    points = np.ascontiguousarray(points, dtype=np.float64)
-    near = np.ascontiguousarray(nbr[:, 1:], dtype=np.int64)
+    if not len(candidates) and not len(first):
+        return faces, report
+    limit = (OUTLIER_SPACINGS * np.median(np.asarray(spacing, np.float64)[near[:, :6]], axis=1)) ** 2 if near.size else np.full(n, np.inf)
     fold = np.cos(np.radians(MAX_FOLD_DEGREES))
-    out, inserted, flips = _insert_all(points, np.ascontiguousarray(faces, dtype=np.int64), near,
-                                       np.asarray(candidates, np.int64), first, fold, FLIPS_PER_EDGE)
-    left = np.asarray(candidates, np.int64)
-    while True:
-        report.inserted += int(inserted)
-        report.flips += int(flips)
-        used = np.zeros(len(points), np.bool_)
-        used[out.reshape(-1)] = True
-        left = left[~used[left]]
-        if not len(left) or not len(out):
-            break
+    state = np.zeros(n, np.int8)
+    out, flips = _insert_all(points, np.ascontiguousarray(faces, dtype=np.int64), near, candidates, first,
+                             limit, state, fold, FLIPS_PER_EDGE)
+    report.flips += int(flips)
+    left = candidates
+    while len(left := left[state[left] == _WAITING]):
         # what is left has no face among its nearest neighbours, however many were placed:
         # its nearest points in the mesh stand in for them
+        used = np.zeros(n, np.bool_)
+        used[out.reshape(-1)] = True
         mesh_points = np.flatnonzero(used)
         k = min(near.shape[1], len(mesh_points))
-        stand_in = near.copy()
-        stand_in[left] = mesh_points[cKDTree(points[mesh_points]).query(points[left], k=k)[1].reshape(len(left), k)][:, np.arange(near.shape[1]) % k]
-        out, inserted, flips = _insert_all(points, out, stand_in, left, np.empty(0, np.int64), fold, FLIPS_PER_EDGE)
-        if not inserted:
+        table = near.copy()
+        nearest = cKDTree(points[mesh_points]).query(points[left], k=k)[1].reshape(len(left), k)
+        table[left] = mesh_points[nearest][:, np.arange(near.shape[1]) % k]
+        before = int((state == _INSERTED).sum())
+        out, flips = _insert_all(points, out, table, left, first[:0], limit, state, fold, FLIPS_PER_EDGE)
+        report.flips += int(flips)
+        if int((state == _INSERTED).sum()) == before:
             break
-    if len(left):
-        report.left_out["isolated"] = len(left)
+    report.inserted = int((state[candidates] == _INSERTED).sum())
+    for code, reason in ((_OUTLIER, "outlier"), (_DEGENERATE, "degenerate"), (_WAITING, "isolated")):
+        count = int((state[candidates] == code).sum())
+        if count:
+            report.left_out[reason] = count
     return out.astype(faces.dtype), report
 
 
-_FAN = 512  # faces at one vertex, dead ones included, that a fan may hold
+_WAITING, _INSERTED, _OUTLIER, _DEGENERATE = 0, 1, 2, 3
+_FAN = 512  # faces at one vertex that a fan may hold
 
 
 @njit(cache=True)
@@ -146,9 +168,37 @@ def _nearest(points, rows, head, nxt, alive, used, near, p, fan):
             x, y, z = closest_on_triangle(px, py, pz, points[a, 0], points[a, 1], points[a, 2],
                                           points[b, 0], points[b, 1], points[b, 2], points[c, 0], points[c, 1], points[c, 2])
             d = (x - px) ** 2 + (y - py) ** 2 + (z - pz) ** 2
-            if d < best_d or (d == best_d and f < best):
+            if (d < best_d or (d == best_d and f < best)) and _on_edge(points, rows, f, p) != -2:
                 best, best_d = f, d
     return best, best_d
+
+
+@njit(cache=True)
+def _collinear(points, a, b, p):
+    """Exactly: ``p`` lies on the line through ``a`` and ``b`` (every axis-plane projection is)."""
+    for u, v in ((0, 1), (1, 2), (2, 0)):
+        if orient2d_xy(points[a, u], points[a, v], points[b, u], points[b, v], points[p, u], points[p, v]) != 0:
+            return False
+    return True
+
+
+@njit(cache=True)
+def _on_edge(points, rows, f, p):
+    """How splitting face ``f`` at ``p`` goes: -1 into three faces; ``j`` (0-2) along its
+    edge ``rows[f, j] -> rows[f, j + 1]``, which ``p`` lies strictly inside; -2 not at all
+    (``p`` on an edge's line outside it, or on a corner: a face of zero area)."""
+    for j in range(3):
+        a, b = rows[f, j], rows[f, (j + 1) % 3]
+        if _collinear(points, a, b, p):
+            inside = True
+            for axis in range(3):
+                lo, hi = min(points[a, axis], points[b, axis]), max(points[a, axis], points[b, axis])
+                inside &= lo <= points[p, axis] <= hi
+            same = True
+            for axis in range(3):
+                same &= points[p, axis] == points[a, axis] or points[p, axis] == points[b, axis]
+            return j if inside and not same else -2
+    return -1
 
 
 @njit(cache=True)
@@ -242,12 +292,46 @@ def _flip_all(points, rows, alive, head, nxt, count, stack, top, budget, fold_co
 
 
 @njit(cache=True)
-def _insert_all(points, faces, near, candidates, flip_first, fold_cos, flips_per_edge):
-    """Kernel of :func:`insert_points` (``near``: the neighbour table without self);
-    (faces, points inserted, flips made)."""
+def _split(rows, alive, head, nxt, count, f, p, j, stack, fan):
+    """Split face ``f`` at ``p``: in three (``j = -1``), or along its edge ``j`` together with
+    the face across it; the link edges facing ``p`` go on ``stack``. (count, stack top)."""
+    top = 0
+    if j < 0:
+        a, b, c = rows[f, 0], rows[f, 1], rows[f, 2]
+        alive[f] = False
+        for u, v in ((a, b), (b, c), (c, a)):
+            stack[top, 0], stack[top, 1], stack[top, 2] = count, u, v
+            top += 1
+            count = _add(rows, alive, head, nxt, count, p, u, v)
+        return count, top
+    u, v, w = rows[f, j], rows[f, (j + 1) % 3], rows[f, (j + 2) % 3]
+    alive[f] = False
+    g = -1
+    for i in range(_fan(u, head, nxt, alive, fan)):
+        if _holds(rows, fan[i], v):
+            g = fan[i]
+    for x, y in ((v, w), (w, u)):
+        stack[top, 0], stack[top, 1], stack[top, 2] = count, x, y
+        top += 1
+        count = _add(rows, alive, head, nxt, count, p, x, y)
+    if g >= 0:
+        d = _third(rows, g, u, v)
+        alive[g] = False
+        for x, y in ((u, d), (d, v)):
+            stack[top, 0], stack[top, 1], stack[top, 2] = count, x, y
+            top += 1
+            count = _add(rows, alive, head, nxt, count, p, x, y)
+    return count, top
+
+
+@njit(cache=True)
+def _insert_all(points, faces, near, candidates, flip_first, limit, state, fold_cos, flips_per_edge):
+    """Kernel of :func:`insert_points` (``near``: the neighbour table without self; ``limit
+    (n,)``: the outlier rule's squared distance for each point). Marks each candidate in ``state (n,) int8``
+    (waiting, inserted, outlier, degenerate); (faces, flips made)."""
     n, m, c = points.shape[0], faces.shape[0], candidates.shape[0]
-    budget = flips_per_edge * 3 * (c + flip_first.shape[0]) + 1
-    capacity = m + 3 * c + 2 * budget
+    budget = flips_per_edge * 4 * (c + flip_first.shape[0]) + 1
+    capacity = m + 4 * c + 2 * budget
     rows = np.empty((capacity, 3), np.int64)
     alive = np.zeros(capacity, np.bool_)
     head = np.full(n, -1, np.int64)
@@ -266,7 +350,6 @@ def _insert_all(points, faces, near, candidates, flip_first, fold_cos, flips_per
             top += 1
     count, flips = _flip_all(points, rows, alive, head, nxt, count, stack, top, budget, fold_cos, fan)
     waiting = candidates.copy()
-    inserted = 0
     while waiting.shape[0] > 0:
         dist = np.empty(waiting.shape[0])
         for i in range(waiting.shape[0]):
@@ -277,21 +360,20 @@ def _insert_all(points, faces, near, candidates, flip_first, fold_cos, flips_per
             if dist[i] == np.inf:
                 break
             p = waiting[i]
-            f = _nearest(points, rows, head, nxt, alive, used, near[p], p, fan)[0]
-            a, b, cc = rows[f, 0], rows[f, 1], rows[f, 2]
-            alive[f] = False
-            first = count
-            count = _add(rows, alive, head, nxt, count, p, a, b)
-            count = _add(rows, alive, head, nxt, count, p, b, cc)
-            count = _add(rows, alive, head, nxt, count, p, cc, a)
-            for j in range(3):
-                stack[j, 0], stack[j, 1], stack[j, 2] = first + j, rows[first + j, 1], rows[first + j, 2]
-            count, done = _flip_all(points, rows, alive, head, nxt, count, stack, 3, budget - flips, fold_cos, fan)
+            ready += 1
+            f, d = _nearest(points, rows, head, nxt, alive, used, near[p], p, fan)
+            if f < 0:
+                state[p] = _DEGENERATE
+                continue
+            if d > limit[p]:
+                state[p] = _OUTLIER
+                continue
+            count, top = _split(rows, alive, head, nxt, count, f, p, _on_edge(points, rows, f, p), stack, fan)
+            count, done = _flip_all(points, rows, alive, head, nxt, count, stack, top, budget - flips, fold_cos, fan)
             flips += done
             used[p] = True
-            inserted += 1
-            ready += 1
+            state[p] = _INSERTED
         if ready == 0:
             break
-        waiting = waiting[~used[waiting]]
-    return rows[:count][alive[:count]], inserted, flips
+        waiting = waiting[state[waiting] == _WAITING]
+    return rows[:count][alive[:count]], flips

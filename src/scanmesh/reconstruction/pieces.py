@@ -20,11 +20,16 @@ from ..mesh_topology import boundary_loops
 # (measured 2026-12-25 on the pieces of camel, bull, man, dragon_res4 and dragon_small:
 # 0.7-3.7 for loops of 10 edges and more)
 BAND_SPACINGS = 4.0
+# pieces hold at most this share of the faces: putting back a larger part's points one by
+# one does not rebuild its shape (half a 20k-point sphere put back so: a quarter of its
+# faces turned inward), and two sheets side by side stay two
+MAX_PIECE_SHARE = 0.01
 
 
 def broken_pieces(faces: np.ndarray, labels: np.ndarray, points: np.ndarray, spacing: np.ndarray) -> np.ndarray:
     """``(m,) bool``: the faces of the components (``labels (m,)``, edge-connected) that
-    are pieces broken from another: not the largest, with boundary loops whose vertices
+    are pieces broken from another: not the largest, at most :data:`MAX_PIECE_SHARE` of
+    the faces, with boundary loops whose vertices
     lie at a median distance of at most :data:`BAND_SPACINGS` times their ``spacing (n,)``
     from the boundary vertices of other components (``points (n, 3)``)."""
     size = np.bincount(labels)
@@ -39,7 +44,7 @@ def broken_pieces(faces: np.ndarray, labels: np.ndarray, points: np.ndarray, spa
     largest = int(np.argmax(size))
     for c in np.unique(owner).tolist():
         mine = owner == c
-        if c == largest or mine.all():
+        if c == largest or mine.all() or size[c] > MAX_PIECE_SHARE * len(faces):
             continue
         near = cKDTree(points[ring[~mine]]).query(points[ring[mine]])[0] / spacing[ring[mine]]
         piece[c] = np.median(near) <= BAND_SPACINGS

@@ -22,6 +22,7 @@ import numpy as np
 from numba import njit
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
+from scipy.spatial import cKDTree
 
 from scanmesh.distinct import first_occurrences
 from scanmesh.errors import DegenerateInputError, InvalidDataError
@@ -107,16 +108,27 @@ def reconstruct_surface(
     ``min_component_share``: after repair, edge-connected components with fewer faces
     than this share of all faces are dropped (0: keep all).
 
+    Every distinct point ends in a face: the points the rings, the repair or the dropped
+    components left out are put back (:func:`~scanmesh.reconstruction.insertion.insert_points`),
+    except outliers (farther from the surface than
+    :data:`~scanmesh.reconstruction.insertion.OUTLIER_SPACINGS` spacings of their neighbours).
+    Components that are pieces broken from the surface across a band
+    (:func:`~scanmesh.reconstruction.pieces.broken_pieces`) are dropped and their points put
+    back, so the surface keeps one component.
+
     The result's vertices are the input points, in order (exact duplicates are kept but
     left unreferenced), moved along their normals when consolidated; ``normals`` the
     oriented normals; ``metadata`` counts what each
     stage did (``faces_3_votes``, ``faces_2_votes``, ``rings_recomputed``,
     ``faces_dropped_by_repair``, ``components_dropped`` (their face counts),
-    ``consolidated`` (neighbours, 0: not), ``displacement_mean`` and ``displacement_max``
-    (how far consolidation moved the points), ``holes_filled``, ``open_loops`` sizes,
-    ``unscanned_loops_open`` (the sizes of those left open as unscanned),
-    ``unused_vertices`` (duplicates included), ``duplicates``, ``normals`` source) and
-    ``seconds`` per stage.
+    ``pieces_dropped`` (their face counts), ``consolidated`` (neighbours, 0: not),
+    ``displacement_mean`` and ``displacement_max`` (how far consolidation moved the
+    points), ``holes_filled``, ``faces_added_by_holes`` (before the flips), ``open_loops``
+    sizes, ``unscanned_loops_open`` (the sizes of those left open as unscanned),
+    ``points_inserted``, ``points_left_out`` (by reason: ``outlier``, ``degenerate``,
+    ``isolated``), ``flips`` (edges flipped after filling and inserting),
+    ``unused_vertices`` (duplicates and points left out included), ``duplicates``,
+    ``normals`` source) and ``seconds`` per stage.
     """
     if isinstance(cloud, PointCloud):
         pts, given, viewpoints = cloud.points, cloud.normals, _viewpoints(cloud)
@@ -186,13 +198,13 @@ def reconstruct_surface(
         n_kept = len(faces)
         # repair's faces, less whole components: an oriented manifold
         filled, holes_report = fill_holes(upts, faces, max_edges=max_hole_edges, checked=True)
-        faces, unscanned = _unscanned_left_open(upts, filled, n_kept, holes_report, tree, spacing, max_cap_gap)
+        faces, unscanned = _unscanned_left_open(upts, filled, n_kept, holes_report, spacing, max_cap_gap)
     seconds["holes"] = time.perf_counter() - t0
 
     t0 = time.perf_counter()
     n_filled = len(faces)
     with Progress("points put back", quiet=quiet):
-        faces, insertion = insert_points(upts, np.asarray(faces), nbr, _unused(faces, n), np.arange(n_kept, n_filled))
+        faces, insertion = insert_points(upts, np.asarray(faces), nbr, _unused(faces, n), spacing, np.arange(n_kept, n_filled))
     seconds["insertion"] = time.perf_counter() - t0
 
     faces = np.asarray(faces)
@@ -222,6 +234,7 @@ def reconstruct_surface(
         "unused_vertices": int(n_all - np.count_nonzero(np.bincount(out_faces.ravel(), minlength=n_all))),
         "points_inserted": insertion.inserted,
         "points_left_out": insertion.left_out,
+        "flips": insertion.flips,
         "repair": repair_report.as_dict(),
         "hole_filling": holes_report.as_dict(),
         "seconds": seconds,
@@ -260,21 +273,23 @@ def _graph_components(nbr: np.ndarray) -> np.ndarray:
     return connected_components(graph, directed=False)[1]
 
 
-def _unscanned_left_open(points, faces, n_kept, report, tree, spacing, gap):
+def _unscanned_left_open(points, faces, n_kept, report, spacing, gap):
     """``faces`` (the first ``n_kept`` the mesh's, the rest the fills :func:`fill_holes`
     described in ``report``) without the fills of parts with no points, and those loops'
     edge counts (largest first). Such a loop has more than 3 edges and a face of its fill
-    has its centroid farther than ``gap`` spacings from every point of ``tree`` (the
-    spacing: the smaller of the loop's median ``spacing (n,)`` and the median of all);
-    ``None`` turns the test off."""
+    has its centroid farther than ``gap`` spacings from every point that could hold it up:
+    the loops' own vertices and the points in no face (the spacing: the smaller of the
+    loop's median ``spacing (n,)`` and the median of all); ``None`` turns the test off.
+    The mesh's other vertices do not count: the fill of an open sheet's rim lies on them."""
     sizes = report.filled
     if len(faces) == n_kept or gap is None:
         return faces, []
     mesh_faces, new = faces[:n_kept], faces[n_kept:]
     owner = np.repeat(np.arange(len(sizes)), sizes - 2)  # loop j got sizes[j] - 2 faces, in order
     scale = np.minimum(_segment_medians(spacing[report.filled_vertices], sizes), np.median(spacing))
+    support = np.union1d(report.filled_vertices, _unused(mesh_faces, len(points)))
     widest = np.zeros(len(sizes))
-    np.maximum.at(widest, owner, tree.query(points[new].mean(axis=1))[0] / scale[owner])
+    np.maximum.at(widest, owner, cKDTree(points[support]).query(points[new].mean(axis=1))[0] / scale[owner])
     unscanned = (widest > gap) & (sizes > 3)
     kept = np.concatenate([mesh_faces, new[~unscanned[owner]]])
     return kept, sorted(sizes[unscanned].tolist(), reverse=True)
