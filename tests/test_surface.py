@@ -378,8 +378,8 @@ def test_tiny_components_are_dropped_and_reported():
     assert mesh.metadata["components_dropped"] == []
     tetra = 4000 + np.array([[0, 2, 1], [0, 1, 3], [1, 2, 3], [0, 3, 2]])
     faces = np.vstack([mesh.faces, tetra])
-    kept, dropped = _without_tiny_components(faces, 1e-3)
-    assert np.array_equal(kept, mesh.faces) and dropped == [4]
+    kept, dropped, label = _without_tiny_components(faces, 1e-3)
+    assert np.array_equal(kept, mesh.faces) and dropped == [4] and len(label) == len(kept) and len(np.unique(label)) == 1
     assert np.array_equal(_without_tiny_components(faces, 0)[0], faces)
 
 

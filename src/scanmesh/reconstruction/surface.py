@@ -189,8 +189,8 @@ def reconstruct_surface(
     t0 = time.perf_counter()
     with Progress("manifold repair", quiet=quiet):
         faces, repair_report = make_manifold(upts, td.faces, priority=_priority(upts, td.faces, td.votes))
-    faces, dropped_components = _without_tiny_components(faces, min_component_share, repair_report.component)
-    faces, dropped_pieces = _without_pieces(upts, faces, spacing)
+    faces, dropped_components, label = _without_tiny_components(faces, min_component_share, repair_report.component)
+    faces, dropped_pieces = _without_pieces(upts, faces, spacing, label)
     seconds["repair"] = time.perf_counter() - t0
 
     t0 = time.perf_counter()
@@ -309,30 +309,30 @@ def _several_scans(cloud) -> bool:
     return scan is not None and len(scan) > 0 and np.min(scan) != np.max(scan)
 
 
-def _without_tiny_components(faces: np.ndarray, share: float, label: np.ndarray | None = None) -> tuple[np.ndarray, list[int]]:
+def _without_tiny_components(faces: np.ndarray, share: float, label: np.ndarray | None = None) -> tuple[np.ndarray, list[int], np.ndarray]:
     """``faces`` without the edge-connected components of fewer than ``share`` of all
-    faces, and the face counts of those dropped (largest first). ``label (len(faces),)``:
-    each face's component when known (:func:`make_manifold`'s ``report.component``)."""
-    if not share or not len(faces):
-        return faces, []
+    faces, the face counts of those dropped (largest first), and the component label of
+    each face kept. ``label (len(faces),)``: each face's component when known
+    (:func:`make_manifold`'s ``report.component``)."""
     if label is None:
         label, _ = face_components(faces)
+    if not share or not len(faces):
+        return faces, [], label
     size = np.bincount(label)
     tiny = size < share * len(faces)
     if not tiny.any():
-        return faces, []
-    return faces[~tiny[label]], sorted(size[tiny].tolist(), reverse=True)
+        return faces, [], label
+    kept = ~tiny[label]
+    return faces[kept], sorted(size[tiny].tolist(), reverse=True), label[kept]
 
 
-def _without_pieces(points: np.ndarray, faces: np.ndarray, spacing: np.ndarray) -> tuple[np.ndarray, list[int]]:
+def _without_pieces(points: np.ndarray, faces: np.ndarray, spacing: np.ndarray, label: np.ndarray) -> tuple[np.ndarray, list[int]]:
     """``faces`` without the pieces broken from another component (:func:`broken_pieces`;
-    their points are put back later), and the face counts of those dropped (largest first)."""
-    if not len(faces):
+    their points are put back later), and the face counts of those dropped (largest
+    first). ``label (len(faces),)``: each face's component."""
+    if not len(faces) or len(np.unique(label)) < 2:
         return faces, []
-    label, count = face_components(faces)
-    if count < 2:
-        return faces, []
-    piece = broken_pieces(faces, label, points, spacing)
+    piece = broken_pieces(faces, np.unique(label, return_inverse=True)[1], points, spacing)
     return faces[~piece], sorted(np.bincount(label[piece]).compress(np.bincount(label[piece]) > 0).tolist(), reverse=True)
 
 
