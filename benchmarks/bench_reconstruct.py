@@ -101,6 +101,7 @@ def _quality(mesh, ref):
     return {
         "unused": len(ref.vertices) - int(np.count_nonzero(np.bincount(mesh.faces.ravel(), minlength=len(ref.vertices)))),
         "components": q.components,
+        "euler": q.euler_characteristic,
         "faces": q.faces,
         "faces_vs_ref": q.faces / len(ref.faces) - 1,
         "boundary": q.boundary_edges,
@@ -193,13 +194,13 @@ def main(argv=None):
         r2 = f"{c / d:.2f}x" if d else "—"
         print(f"| {Path(name).stem} | {n:,} | {fmt_time(a)} | {fmt_time(b)} | {r1} | {fmt_time(c)} | {fmt_time(d)} | {r2} |")
     print(
-        "\n| input | method | faces (vs ref) | points unused | components | boundary edges | non-manifold edges / vertices "
+        "\n| input | method | faces (vs ref) | points unused | components | Euler characteristic | boundary edges | non-manifold edges / vertices "
         "| Delaunay-recoverable recovered | all reference faces recovered | Hausdorff | mean to / from ref |"
     )
-    print("|---|---|---|---|---|---|---|---|---|---|---|")
+    print("|---|---|---|---|---|---|---|---|---|---|---|---|")
     for name, method, q in quality:
         rec, rec_all = ("—" if x is None else f"{100 * x:.2f}%" for x in (q["recovered"], q["recovered_all"]))
-        print(f"| {Path(name).stem} | {method} | {q['faces']:,} ({100 * q['faces_vs_ref']:+.2f}%) | {q['unused']} | {q['components']} | "
+        print(f"| {Path(name).stem} | {method} | {q['faces']:,} ({100 * q['faces_vs_ref']:+.2f}%) | {q['unused']} | {q['components']} | {q['euler']} | "
               f"{q['boundary']} | {q['nm_edges']} / {q['nm_vertices']} | "
               f"{rec} | {rec_all} | {q['hausdorff']:.3f}% | {q['mean_to']:.5f}% / {q['mean_from']:.5f}% |")
     cold, warm = first_call_seconds(_FIRST_CALL, runs=3)
