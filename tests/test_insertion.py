@@ -232,3 +232,22 @@ def test_bad_tables_are_refused():
         insert_points(points, faces, np.array([[0, 4], [1, 0], [2, 0], [3, 0]]), np.array([3]), np.ones(4))
     with pytest.raises(ValueError, match="in no face"):
         insert_points(points, faces, np.array([[0, 1], [1, 0], [2, 0], [3, 0]]), np.array([0]), np.ones(4))
+
+
+def test_inside_out_closed_parts_are_turned_and_a_cavity_wall_is_not():
+    from scanmesh.metrics.measures import signed_volume
+    from scanmesh.reconstruction.outward import turned_outward
+    from scanmesh.synthetic import Sphere
+
+    ball = Sphere().truth_mesh(16)
+    v, f = np.asarray(ball.vertices), np.asarray(ball.faces, dtype=np.int64)
+    n = len(v)
+    # a ball facing out, a second one inside out beside it, a cavity's wall (facing in) inside the first
+    points = np.concatenate([v, v + [3.0, 0, 0], 0.5 * v])
+    faces = np.concatenate([f, f[:, ::-1] + n, f[:, ::-1] + 2 * n])
+    out, turned = turned_outward(points, faces)
+    assert turned == [len(f)]
+    assert signed_volume(points, out[len(f):2 * len(f)]) > 0 and np.array_equal(out[2 * len(f):], faces[2 * len(f):])
+    assert np.array_equal(out[:len(f)], f)
+    whole, turned = turned_outward(v, f[:, ::-1].copy(), single_closed=True)
+    assert turned == [len(f)] and signed_volume(v, whole) > 0

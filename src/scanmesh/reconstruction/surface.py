@@ -33,6 +33,7 @@ from scanmesh.normals import orient_by_tree, pca_normals
 from scanmesh.progress import Progress
 from scanmesh.reconstruction.holes import fill_holes
 from scanmesh.reconstruction.insertion import insert_points
+from scanmesh.reconstruction.outward import turned_outward
 from scanmesh.reconstruction.pieces import broken_pieces
 from scanmesh.reconstruction.repair import longest_edges_squared, make_manifold
 from scanmesh.reconstruction.tangent_delaunay import MAX_NORMAL_ANGLE, tangent_delaunay
@@ -121,7 +122,9 @@ def reconstruct_surface(
     oriented normals; ``metadata`` counts what each
     stage did (``faces_3_votes``, ``faces_2_votes``, ``rings_recomputed``,
     ``faces_dropped_by_repair``, ``components_dropped`` (their face counts),
-    ``pieces_dropped`` (their face counts), ``consolidated`` (neighbours, 0: not),
+    ``pieces_dropped`` (their face counts), ``components_turned`` (closed components
+    reversed as inside out, :func:`~scanmesh.reconstruction.outward.turned_outward`; their
+    face counts), ``consolidated`` (neighbours, 0: not),
     ``displacement_mean`` and ``displacement_max`` (how far consolidation moved the
     points), ``holes_filled``, ``faces_added_by_holes`` (before the flips), ``open_loops``
     sizes, ``unscanned_loops_open`` (the sizes of those left open as unscanned),
@@ -190,7 +193,7 @@ def reconstruct_surface(
     with Progress("manifold repair", quiet=quiet):
         faces, repair_report = make_manifold(upts, td.faces, priority=_priority(upts, td.faces, td.votes))
     faces, dropped_components, label = _without_tiny_components(faces, min_component_share, repair_report.component)
-    faces, dropped_pieces = _without_pieces(upts, faces, spacing, label)
+    faces, dropped_pieces, components_left = _without_pieces(upts, faces, spacing, label)
     seconds["repair"] = time.perf_counter() - t0
 
     t0 = time.perf_counter()
@@ -205,6 +208,7 @@ def reconstruct_surface(
     n_filled = len(faces)
     with Progress("points put back", quiet=quiet):
         faces, insertion = insert_points(upts, np.asarray(faces), nbr, _unused(faces, n), spacing, np.arange(n_kept, n_filled))
+        faces, turned = turned_outward(upts, faces, single_closed=components_left == 1 and not holes_report.open.size and not unscanned)
     seconds["insertion"] = time.perf_counter() - t0
 
     faces = np.asarray(faces)
@@ -224,6 +228,7 @@ def reconstruct_surface(
         "faces_dropped_by_repair": int(repair_report.dropped),
         "components_dropped": dropped_components,
         "pieces_dropped": dropped_pieces,
+        "components_turned": turned,
         "consolidated": int(consolidate),
         "displacement_mean": float(moved.mean()),
         "displacement_max": float(moved.max()),
@@ -326,14 +331,16 @@ def _without_tiny_components(faces: np.ndarray, share: float, label: np.ndarray 
     return faces[kept], sorted(size[tiny].tolist(), reverse=True), label[kept]
 
 
-def _without_pieces(points: np.ndarray, faces: np.ndarray, spacing: np.ndarray, label: np.ndarray) -> tuple[np.ndarray, list[int]]:
+def _without_pieces(points: np.ndarray, faces: np.ndarray, spacing: np.ndarray, label: np.ndarray) -> tuple[np.ndarray, list[int], int]:
     """``faces`` without the pieces broken from another component (:func:`broken_pieces`;
-    their points are put back later), and the face counts of those dropped (largest
-    first). ``label (len(faces),)``: each face's component."""
-    if not len(faces) or len(np.unique(label)) < 2:
-        return faces, []
+    their points are put back later), the face counts of those dropped (largest first),
+    and the number of components left. ``label (len(faces),)``: each face's component."""
+    count = len(np.unique(label))
+    if not len(faces) or count < 2:
+        return faces, [], count
     piece = broken_pieces(faces, np.unique(label, return_inverse=True)[1], points, spacing)
-    return faces[~piece], sorted(np.bincount(label[piece]).compress(np.bincount(label[piece]) > 0).tolist(), reverse=True)
+    dropped = np.bincount(label[piece]).compress(np.bincount(label[piece]) > 0)
+    return faces[~piece], sorted(dropped.tolist(), reverse=True), count - len(dropped)
 
 
 def _priority(pts: np.ndarray, faces: np.ndarray, votes: np.ndarray) -> np.ndarray:
