@@ -4,12 +4,13 @@ Where the tangent-plane rings fail (thin parts, creases, saddles, a hoof's flat 
 normals came out wrong), manifold repair drops faces, tiny components are dropped and hole
 filling closes the gaps from the loops' own vertices: points there end up in no face.
 :func:`insert_points` puts each such point back: it splits the mesh face nearest to it in
-three, then flips the edges around it until each is Delaunay in the surface (the two
-angles facing it sum to at most 180 degrees), as incremental Delaunay insertion does in
-the plane. A flip is refused when it would repeat an edge or fold the surface
-(:data:`MAX_FOLD_DEGREES`). The mesh stays an oriented manifold and every point lands on
-the surface where the reference has it: the tip the tangent rings cut off, a crease they
-bridged.
+three (or, lying exactly on one of its edges, that edge and the face across), then flips
+the edges around it until each is Delaunay in the surface (the two angles facing it sum to
+at most 180 degrees), as incremental Delaunay insertion does in the plane. A flip is
+refused when it would repeat an edge or fold the surface (:data:`MAX_FOLD_DEGREES`). The
+mesh stays an oriented manifold and every point lands on the surface where the reference
+has it: the tip the tangent rings cut off, a crease they bridged. Outliers
+(:data:`OUTLIER_SPACINGS`) stay out.
 """
 
 from __future__ import annotations
@@ -33,8 +34,8 @@ FLIPS_PER_EDGE = 8
 # neighbours (the median over its 6 nearest points of their mean distance to their own 6
 # nearest) is an outlier and stays out: a stray return lies far from points that lie close
 # together; a point in a sparsely sampled part is as far from its neighbours as they are
-# from theirs. Measured 2026-12-25: the
-# points left out on the shared models lay at most 4.2 spacings from the mesh (dragon_small)
+# from theirs. Measured 2026-12-25: the points left out on the shared models lay at most
+# 4.2 spacings from the mesh (dragon_small)
 OUTLIER_SPACINGS = 8.0
 
 
@@ -43,8 +44,8 @@ class InsertionReport:
     """What :func:`insert_points` did: ``inserted`` points, ``flips`` made, and
     ``left_out``, the points it did not place, by reason: ``"outlier"`` (farther than
     :data:`OUTLIER_SPACINGS` spacings from the mesh when its turn came),
-    ``"degenerate"`` (every face near it lies on a line with it), ``"isolated"`` (the mesh
-    has no face at all)."""
+    ``"degenerate"`` (every face near it lies on a line with it), ``"isolated"`` (no face
+    near it or its nearest mesh points: the mesh has none, or only such faces)."""
 
     inserted: int = 0
     flips: int = 0
@@ -57,8 +58,8 @@ def insert_points(points: np.ndarray, faces: np.ndarray, nbr: np.ndarray, candid
     point of ``candidates`` (distinct indices in no face) inserted, and what was done.
     ``nbr (n, k) int64``: each point's nearest neighbours, itself first; ``spacing (n,)``:
     each point's mean distance to its 6 nearest (the outlier rule's unit, taken over a
-    point's neighbours). ``flip_first``:
-    faces (indices into ``faces``) whose edges are flipped to Delaunay before (hole fills).
+    point's neighbours). ``flip_first``: faces (indices into ``faces``) whose edges are
+    flipped to Delaunay before (hole fills).
     Points are taken nearest to the mesh first, so a cluster of them grows in from its rim;
     a point with no face near waits for its neighbours, and when none of those comes, its
     nearest points in the mesh stand in for them. A point on an edge splits the edge. A new
