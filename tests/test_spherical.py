@@ -94,6 +94,28 @@ def test_room_from_inside(organized, steps):
         assert mesh.metadata["wrapped"]
 
 
+def test_a_random_sampling_keeps_its_points_and_its_walls():
+    # 60k directions drawn at random (no scan lines): close pairs used to shrink their points'
+    # steps; measured 0.98% of the points carved off and 77.3% of the room covered within
+    # 1 cm before the ring median, 0.02% and 87.7% after (200k points: 0.93% / 88.6%, then
+    # 0.02% / 94.3%)
+    rng = np.random.default_rng(3)
+    d = rng.normal(size=(60_000, 3))
+    d /= np.linalg.norm(d, axis=1)[:, None]
+    d = d[np.degrees(np.arcsin(d[:, 2])) > -60.0]  # the tripod's blind cone
+    t = np.minimum(_box_exit(SENSOR, d, *ROOM), _box_entry(SENSOR, d, *CRATE))
+    points = SENSOR + d * (t + rng.normal(0.0, 0.002, len(t)))[:, None]
+    mesh = scanmesh.reconstruct(points, method="spherical", sensor=SENSOR, quiet=True)
+    assert mesh.metadata["unreferenced_vertices"] <= 0.001 * len(points)
+    truth_dirs = rng.normal(size=(200_000, 3))
+    truth_dirs /= np.linalg.norm(truth_dirs, axis=1)[:, None]
+    truth_dirs = truth_dirs[np.degrees(np.arcsin(truth_dirs[:, 2])) > -58.0]
+    truth = SENSOR + truth_dirs * np.minimum(_box_exit(SENSOR, truth_dirs, *ROOM), _box_entry(SENSOR, truth_dirs, *CRATE))[:, None]
+    from scanmesh.synthetic.truth import coverage
+
+    assert coverage(mesh, truth, tolerance=0.01) > 0.85
+
+
 def test_noise_estimate_and_noisy_grazing_walls():
     """Range noise of the order of the step times the range (5 mm at 0.2 degrees, 1.5-4 m)
     would tip grazing faces past 80 degrees; the depth-jump rule knows the noise."""

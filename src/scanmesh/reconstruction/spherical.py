@@ -25,7 +25,8 @@ the sphere of directions about the sensor:
     below a tripod, the sky). Sampling from inside is anisotropic (a line scanner's lines
     may lie 20 times farther apart than its points along them), so the step is measured
     in two directions at each point (:func:`_steps`): the shortest edge out of it, and
-    the shortest edge across that one (more than 60 degrees from it). Seen from either
+    the shortest edge across that one (more than 60 degrees from it), each at least the
+    median of the same step over the point and its neighbours. Seen from either
     end, an edge may go up to ``max_edge_factor`` line steps across the lines, and along
     them up to that many point steps, growing to line steps as the edge crosses to the
     next line (a diagonal between two lines may slide along them; an edge along a line
@@ -289,6 +290,14 @@ def _carve(directions, distance, faces, n, max_edge_factor: float, max_view_angl
     short, long_, residual = np.empty(n), np.empty(n), np.empty(n)
     axis = np.empty((n, 3))
     kernels.steps(d, distance, indptr, indices, ACROSS_COS, short, long_, axis, residual)
+    # a point's steps are at least the median of its ring's: the close pairs of a random
+    # (non-scanner) sampling do not shrink them (a randomly sampled room: 0.93% of the points
+    # carved off and 88.6% of it covered within 1 cm, then 0.02% and 94.3%; a scanner's
+    # steps, alike along its lines, are left as they were)
+    around = np.empty(n)
+    for own in (short, long_):
+        kernels.ring_medians(own, indptr, indices, around)
+        np.fmax(own, around, out=own)
     finite = residual[np.isfinite(residual)]
     # a second difference of equal steps has 1.5 times the variance of one range: MAD -> sigma
     noise = float(1.4826 * np.median(np.abs(finite)) / np.sqrt(1.5)) if finite.size else 0.0

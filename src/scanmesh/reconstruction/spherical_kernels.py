@@ -106,6 +106,25 @@ def steps(d, r, indptr, indices, across_cos, short, long_, axis, residual):
 
 
 @njit(cache=True)
+def ring_medians(values, indptr, indices, out):
+    """``out[i]``: the median of ``values`` over point ``i`` and its neighbours (the CSR
+    adjacency; NaN values left out, NaN when all are)."""
+    n = values.shape[0]
+    buf = np.empty(1 + int(np.max(indptr[1:] - indptr[:-1])) if n else 1)
+    for i in range(n):
+        k = 0
+        if not np.isnan(values[i]):
+            buf[k] = values[i]
+            k += 1
+        for e in range(indptr[i], indptr[i + 1]):
+            v = values[indices[e]]
+            if not np.isnan(v):
+                buf[k] = v
+                k += 1
+        out[i] = np.median(buf[:k]) if k else np.nan
+
+
+@njit(cache=True)
 def carve(d, r, faces, short, long_, axis, edge_factor, tan_angle, depth_noise, long_edge, depth_jump):
     """Per face ``(m,)``: ``long_edge[f]`` when, seen from either end, an edge goes farther
     across the sampling lines than ``edge_factor`` line steps (``long_``), or farther along
