@@ -21,8 +21,8 @@ import numpy as np
 from numba import njit
 from scipy.spatial import cKDTree
 
+from ..hull.hull3d import collinear3
 from ..metrics.distance import closest_on_triangle
-from ..predicates import orient2d_xy
 
 # a flip may leave the two faces at the edge at most this far from coplanar, or no farther
 # apart than they were
@@ -175,22 +175,13 @@ def _nearest(points, rows, head, nxt, alive, used, near, p, fan):
 
 
 @njit(cache=True)
-def _collinear(points, a, b, p):
-    """Exactly: ``p`` lies on the line through ``a`` and ``b`` (every axis-plane projection is)."""
-    for u, v in ((0, 1), (1, 2), (2, 0)):
-        if orient2d_xy(points[a, u], points[a, v], points[b, u], points[b, v], points[p, u], points[p, v]) != 0:
-            return False
-    return True
-
-
-@njit(cache=True)
 def _on_edge(points, rows, f, p):
     """How splitting face ``f`` at ``p`` goes: -1 into three faces; ``j`` (0-2) along its
     edge ``rows[f, j] -> rows[f, j + 1]``, which ``p`` lies strictly inside; -2 not at all
     (``p`` on an edge's line outside it, or on a corner: a face of zero area)."""
     for j in range(3):
         a, b = rows[f, j], rows[f, (j + 1) % 3]
-        if _collinear(points, a, b, p):
+        if collinear3(points, a, b, p):
             inside = True
             for axis in range(3):
                 lo, hi = min(points[a, axis], points[b, axis]), max(points[a, axis], points[b, axis])
