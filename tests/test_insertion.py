@@ -251,3 +251,17 @@ def test_inside_out_closed_parts_are_turned_and_a_cavity_wall_is_not():
     assert np.array_equal(out[:len(f)], f)
     whole, turned = turned_outward(v, f[:, ::-1].copy(), single_closed=True)
     assert turned == [len(f)] and signed_volume(v, whole) > 0
+
+
+def test_stray_returns_stay_out_and_are_counted():
+    # a sphere's 3000 points and three strays (two outside, one at the centre): the surface
+    # keeps every sphere point and reports the strays as outliers
+    rng = np.random.default_rng(7)
+    p = rng.normal(size=(3000, 3))
+    p /= np.linalg.norm(p, axis=1)[:, None]
+    p = np.concatenate([p, [[2.5, 0, 0], [0, -2.8, 1], [0.0, 0.0, 0.0]]])
+    mesh = reconstruct_surface(p, quiet=True)
+    used = np.unique(mesh.faces)
+    assert mesh.metadata["points_left_out"] == {"outlier": 3} and mesh.metadata["unused_vertices"] == 3
+    assert len(used) == 3000 and used.max() == 2999
+    assert quality(mesh).boundary_edges == 0
