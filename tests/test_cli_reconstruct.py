@@ -122,3 +122,15 @@ def test_bunny_scans_with_their_conf(shared_data, tmp_path, capsys):
     assert result.mean_to_reference < 0.5e-3 and result.mean_from_reference < 0.5e-3
     assert q.nonmanifold_edges == 0
     assert q.boundary_loops <= 8  # the bunny's open bottom is a few loops
+
+
+def test_points_left_out_are_said(tmp_path, capsys):
+    # a sphere's points and three strays: the summary says the strays were left out
+    rng = np.random.default_rng(7)
+    p = rng.normal(size=(3000, 3))
+    p /= np.linalg.norm(p, axis=1)[:, None]
+    p = np.concatenate([p, [[2.5, 0, 0], [0, -2.8, 1], [0.0, 0.0, 0.0]]])
+    np.savetxt(tmp_path / "sphere.xyz", p)
+    assert cli.main(["reconstruct", str(tmp_path / "sphere.xyz"), "-o", str(tmp_path / "sphere.ply"), "--method", "surface"]) == 0
+    out = capsys.readouterr().out
+    assert "closed" in out and "points left out: 3 outlier" in out

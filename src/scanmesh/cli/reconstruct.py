@@ -151,6 +151,9 @@ def run(args) -> int:
 
         mesh = smooth(mesh, method=smoothing[0], iterations=smoothing[1])
         notes.append(f"smoothed ({smoothing[0]}, {smoothing[1]} iterations)")
+    left_out = mesh.metadata.get("points_left_out")
+    if left_out:
+        notes.append("points left out: " + ", ".join(f"{count:,} {reason}" for reason, count in left_out.items()))
     seconds = time.perf_counter() - start
     write(args.output, mesh)
     from ..metrics import quality
