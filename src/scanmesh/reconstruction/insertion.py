@@ -111,17 +111,17 @@ def insert_points(points: np.ndarray, faces: np.ndarray, nbr: np.ndarray, candid
 
 
 _WAITING, _INSERTED, _OUTLIER, _DEGENERATE = 0, 1, 2, 3
-_FAN = 512  # faces at one vertex that a fan may hold
 
 
 @njit(cache=True)
 def _fan(v, head, nxt, alive, out):
-    """The alive faces at vertex ``v`` into ``out``; their count."""
+    """The alive faces at vertex ``v`` into ``out`` (as long as the most a vertex can hold);
+    their count."""
     k = 0
     e = head[v]
     while e >= 0:
         f = e // 3
-        if alive[f] and k < out.shape[0]:
+        if alive[f]:
             out[k] = f
             k += 1
         e = nxt[e]
@@ -330,10 +330,14 @@ def _insert_all(points, faces, near, candidates, flip_first, limit, state, fold_
     nxt = np.empty(3 * capacity, np.int64)
     used = np.zeros(n, np.bool_)
     count = 0
+    degree = np.zeros(n, np.int64)
     for f in range(m):
         count = _add(rows, alive, head, nxt, count, faces[f, 0], faces[f, 1], faces[f, 2])
-        used[faces[f, 0]] = used[faces[f, 1]] = used[faces[f, 2]] = True
-    fan = np.empty(_FAN, np.int64)
+        for j in range(3):
+            used[faces[f, j]] = True
+            degree[faces[f, j]] += 1
+    # a split adds at most 4 faces at a vertex, a flip one at each of two: no fan outgrows this
+    fan = np.empty(degree.max() + 4 * c + 2 * budget, np.int64)
     stack = np.empty((max(3 * flip_first.shape[0], 16), 3), np.int64)
     top = 0
     for f in flip_first:
