@@ -135,6 +135,46 @@ def test_the_crate_is_cut_from_the_wall_behind_it():
     assert (np.ptp(r, axis=1) / r.min(axis=1)).max() < 0.1
 
 
+@pytest.mark.parametrize("organized", [False, True], ids=["unorganized", "grid"])
+def test_a_facade_is_cut_from_the_wall_seen_through_a_gap(organized):
+    """A line scanner (lines 2.25 degrees apart) in the synthetic street: a facade and the
+    side wall seen through the gap beside it differ in range by a ratio of about 1.17 over
+    one line step, which the depth-jump rule reads as an 81-degree surface; the range-step
+    rule cuts them (0.56% / 0.61% of the faces off the truth before it, 0.00% / 0.03% after)."""
+    from scanmesh.synthetic import LineScanner, scan_scene, street
+    from scanmesh.synthetic.truth import off_truth_faces
+
+    scene = street()
+    cloud = scan_scene(scene, LineScanner(2.25, 0.15), noise=0.005, dropout=0.01, max_range=30.0, organized=organized, seed=0)
+    mesh = scanmesh.reconstruct(cloud, method="spherical", quiet=True)
+    assert mesh.metadata["carved"]["range_step"] > 0
+    assert off_truth_faces(mesh, scene, cloud.viewpoint[:3, 3]).mean() < 0.001
+    assert mesh.metadata["unreferenced_vertices"] <= 0.001 * len(cloud.points)
+    assert scanmesh.quality(mesh).nonmanifold_edges == 0
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_no_plane_is_cut_by_the_range_step_rule_at_any_angle(seed):
+    """The ground seen from a tilted sensor, from straight below to grazing at 30 m, with
+    5 mm noise, by terrestrial and line scanners from 1:1 to 1:15, organized or not: the
+    inverse range of a plane is linear in the direction, so no edge of it is a step."""
+    from scipy.spatial.transform import Rotation
+
+    from scanmesh.synthetic import LineScanner, SphericalScanner, scan_scene
+    from scanmesh.synthetic.scenes import Scene
+
+    ground = Scene("ground", np.array([[[-100.0, -100.0, 0.0], [100.0, 100.0, 0.0]]]), ("ground",), np.zeros((0, 6)), (), np.eye(4))
+    rng = np.random.default_rng(seed)
+    pose = np.eye(4)
+    pose[:3, :3] = Rotation.from_euler("xyz", [rng.uniform(-30, 30), rng.uniform(-30, 30), rng.uniform(0, 360)], degrees=True).as_matrix()
+    pose[:3, 3] = (0.0, 0.0, 1.5)
+    for sensor in (SphericalScanner(2.0, 2.0), SphericalScanner(2.0, 0.5), LineScanner(4.5, 0.3)):
+        for organized in (False, True):
+            cloud = scan_scene(ground, sensor, pose, noise=0.005, dropout=0.01, max_range=30.0, organized=organized, seed=seed)
+            mesh = scanmesh.reconstruct(cloud, method="spherical", quiet=True)
+            assert mesh.metadata["carved"]["range_step"] == 0, (sensor, organized)
+
+
 def test_points_on_one_ray_keep_the_first_surface():
     cloud = room_scan(az_step=2.0, el_step=2.0, noise=0.0)
     behind = SENSOR + 1.5 * (cloud.points[:5] - SENSOR)  # the same directions, farther

@@ -38,6 +38,16 @@ the sphere of directions about the sensor:
     (the robust spread of each point's range against its neighbours' along the dense
     sampling direction): the planar path's face-normal test would carve a noisy grazing
     wall as well.
+  - ``range_step`` — a face with an edge that steps in inverse range (``1 / r``) more
+    than the surfaces on either side of it explain. The inverse range of a plane is linear
+    in the direction at any angle to the ray, so along an edge its slope lies between the
+    slopes that each end's own side gives (a plane fitted to the inverse range over the
+    end's neighbours away from the other end), on one surface, across a crease and over
+    a surface that bends one way. An edge outside that interval and steeper than both
+    sides, by more than the range noise and :data:`STEP_BEND` allow, joins a surface to
+    one it hides: a facade to a wall seen through a gap, whose range ratio of 1.17 over one
+    2.25-degree line step the depth-jump rule reads as an 81-degree surface. No plane at
+    any angle to the ray is carved by it (tested).
   - ``back_facing`` (grid connectivity only) — a grid face clockwise seen from the
     sensor: folded over by a depth jump.
 
@@ -52,7 +62,7 @@ import numpy as np
 
 from ..errors import DegenerateInputError
 from ..geometry import Mesh, PointCloud, as_points, check_finite, index_dtype
-from .range_scan import MAX_VIEW_ANGLE_DEG, carving_limits
+from .range_scan import carving_limits
 
 MAX_EDGE_FACTOR = 2.5
 """Default ``max_edge_factor``: the planar range path's, measured here in steps on the sphere."""
@@ -63,6 +73,17 @@ ACROSS_COS = 0.5
 SAME_RAY = 1e-6
 """Directions closer than this many median sampling steps are one ray (they differ by the
 rounding of the points' coordinates; scanners step by 1e-5 radians or more)."""
+
+MAX_VIEW_ANGLE_DEG = 85.0
+"""Default ``max_view_angle_deg``. Occlusion edges are found by ``range_step``, which takes
+no angle, so the angle only has to stop what that rule cannot judge; at the planar path's 80
+degrees it also carved grazing ground and walls (synthetic street, tunnel and room scans:
+up to 198 points left in no face and 0.4% less coverage at 80; 0-25 points at 85, the same
+faces off the truth)."""
+
+STEP_BEND = 0.5
+"""``range_step``'s allowance for the turning of a surface's slope of inverse range, in
+inverse range per radian of the angle the test spans (a plane's turns by at most 1)."""
 
 DEPTH_NOISE_SIGMAS = 6.0
 """A face is a depth jump when its ranges spread more than a surface at ``max_view_angle_deg``
@@ -103,7 +124,7 @@ def reconstruct_spherical(
     max_edge_factor : an edge longer on the sphere than this many sampling steps in its
         direction is a bridge. Default :data:`MAX_EDGE_FACTOR`.
     max_view_angle_deg : a face steeper than this to its ray by more than the range noise
-        explains is a depth jump; in ``(0, 90)``. Default: the planar range path's (80).
+        explains is a depth jump; in ``(0, 90)``. Default :data:`MAX_VIEW_ANGLE_DEG`.
     use_grid : use the grid's connectivity when the cloud is organized.
     quiet : no progress line.
 
@@ -113,7 +134,7 @@ def reconstruct_spherical(
     attributes), faces ``(m, 3)`` counter-clockwise seen from the sensor. ``metadata``:
     ``connectivity`` ("grid" or "sphere"), ``sensor`` (3 floats), ``faces_before``,
     ``faces_after``, ``carved`` (faces per reason, each counted once in the order
-    back_facing, long_edge, depth_jump), ``range_noise`` (the estimate, in the points'
+    back_facing, long_edge, depth_jump, range_step), ``range_noise`` (the estimate, in the points'
     units), ``hidden`` (points represented by another on
     their ray), ``at_sensor``, ``unreferenced_vertices``, ``median_steps`` (the median
     short and long sampling steps, radians), ``wrapped`` (grid columns joined across the
@@ -146,7 +167,7 @@ def reconstruct_spherical(
         reasons = {}
         if grid is not None:
             faces, reasons["back_facing"] = _orient_to_sensor(local, faces)
-        reasons["long_edge"], reasons["depth_jump"], short, long_, noise = _carve(
+        reasons["long_edge"], reasons["depth_jump"], reasons["range_step"], short, long_, noise = _carve(
             directions, distance, faces, n, max_edge_factor, max_view_angle_deg)
     carved, drop = {}, np.zeros(len(faces), bool)
     for name, mask in reasons.items():
@@ -304,7 +325,9 @@ def _carve(directions, distance, faces, n, max_edge_factor: float, max_view_angl
     long_edge, depth_jump = np.empty(len(faces), np.bool_), np.empty(len(faces), np.bool_)
     kernels.carve(d, distance, faces, short, long_, axis, max_edge_factor, float(np.tan(np.radians(max_view_angle_deg))),
                   DEPTH_NOISE_SIGMAS * noise, long_edge, depth_jump)
-    return long_edge, depth_jump, short, long_, noise
+    range_step = np.empty(len(faces), np.bool_)
+    kernels.range_steps(d, distance, faces, indptr, indices, ACROSS_COS, DEPTH_NOISE_SIGMAS * noise, STEP_BEND, range_step)
+    return long_edge, depth_jump, range_step, short, long_, noise
 
 
 HALF_ANGLE_DEG = 80.0

@@ -158,3 +158,109 @@ def carve(d, r, faces, short, long_, axis, edge_factor, tan_angle, depth_noise, 
         near = min(r0, min(r1, r2))
         spread = max(r0, max(r1, r2)) - near
         depth_jump[f] = spread > tan_angle * near * longest + depth_noise
+
+
+
+
+@njit(cache=True)
+def side_slopes(d, w, indptr, indices, across_cos, slope, noise, reach):
+    """For every CSR entry ``e`` (an edge from point ``a`` to ``b = indices[e]``): ``slope[e]``
+    the slope (per radian) of ``w`` at ``a`` towards ``b`` from the plane fitted to ``w``
+    over the neighbours of ``a`` more than ``arccos(across_cos)`` from that direction
+    (``a``'s own side of the edge), ``noise[e]`` the factor by which its standard deviation
+    exceeds one point's noise in ``w``, ``reach[e]`` the largest of those neighbours'
+    angles; NaN slope when they leave the gradient undetermined."""
+    n = d.shape[0]
+    width = int(np.max(indptr[1:] - indptr[:-1])) if n else 0
+    ring = np.empty(width, np.int64)
+    tangent = np.empty((width, 3))
+    length = np.empty(width)
+    for a in range(n):
+        k = 0
+        for e in range(indptr[a], indptr[a + 1]):
+            j = indices[e]
+            seen = False
+            for q in range(k):
+                seen = seen or ring[q] == j
+            if seen or not _tangent(d, a, j, tangent[k]):
+                continue
+            ring[k] = j
+            length[k] = _angle(d, a, j)
+            k += 1
+        for e in range(indptr[a], indptr[a + 1]):
+            slope[e], noise[e], reach[e] = np.nan, 0.0, 0.0
+        for own in range(k):
+            t0, t1, t2 = tangent[own, 0], tangent[own, 1], tangent[own, 2]
+            # the second tangent axis: d[a] x t
+            s0 = d[a, 1] * t2 - d[a, 2] * t1
+            s1 = d[a, 2] * t0 - d[a, 0] * t2
+            s2 = d[a, 0] * t1 - d[a, 1] * t0
+            sxx = sxy = syy = sxw = syw = 0.0
+            farthest = 0.0
+            for q in range(k):
+                cos = tangent[q, 0] * t0 + tangent[q, 1] * t1 + tangent[q, 2] * t2
+                if q == own or cos >= across_cos:
+                    continue
+                x = length[q] * cos
+                y = length[q] * (tangent[q, 0] * s0 + tangent[q, 1] * s1 + tangent[q, 2] * s2)
+                dw = w[ring[q]] - w[a]
+                sxx += x * x
+                sxy += x * y
+                syy += y * y
+                sxw += x * dw
+                syw += y * dw
+                farthest = max(farthest, length[q])
+            det = sxx * syy - sxy * sxy
+            if not det > 1e-3 * (sxx + syy) ** 2:
+                continue
+            for e in range(indptr[a], indptr[a + 1]):
+                if indices[e] == ring[own]:
+                    slope[e] = (sxw * syy - syw * sxy) / det
+                    # the neighbours' noise, and a's own (it shifts every difference alike)
+                    noise[e] = np.sqrt(2.0 * syy / det)
+                    reach[e] = farthest
+
+
+@njit(cache=True, inline="always")
+def _entry(indptr, indices, a, b):
+    """The CSR entry of the edge from ``a`` to ``b`` (-1 when there is none)."""
+    for e in range(indptr[a], indptr[a + 1]):
+        if indices[e] == b:
+            return e
+    return -1
+
+
+@njit(cache=True)
+def range_steps(d, r, faces, indptr, indices, across_cos, sigma_w, bend, out):
+    """``out[f]`` when an edge of face ``f`` steps in inverse range (``w = 1 / r``) by more
+    than the surfaces on either side of it explain.
+
+    ``w`` of a plane is linear in the direction, at any angle to the ray, so the slope of
+    ``w`` along an edge ``a -> b`` lies between the slopes towards the other end that the
+    two ends' own sides give (:func:`side_slopes`) on one surface, across a crease between
+    two and over a surface that bends one way. An edge outside that interval, and steeper
+    than both sides, by more than the noise allows joins two surfaces, one hidden behind
+    the other. (Steeper: where each side is itself a step, as on a surface one sampling
+    line wide, the edge is not judged.) The allowance: 6 standard deviations of the
+    slopes' noise, from ``sigma_w(w) = sigma_r w^2`` (``sigma_w`` is ``6 sigma_r``), plus
+    ``bend`` times ``w`` times the angle spanned (a plane's slope turns by up to ``w`` per
+    radian). Edges with either end's side undetermined are not judged."""
+    w = 1.0 / r
+    m = indices.shape[0]
+    slope, noise, reach = np.empty(m), np.empty(m), np.empty(m)
+    side_slopes(d, w, indptr, indices, across_cos, slope, noise, reach)
+    for f in range(faces.shape[0]):
+        out[f] = False
+        for k in range(3):
+            a, b = faces[f, k], faces[f, (k + 1) % 3]
+            ea, eb = _entry(indptr, indices, a, b), _entry(indptr, indices, b, a)
+            t_ab = _angle(d, a, b)
+            if ea < 0 or eb < 0 or t_ab == 0.0 or np.isnan(slope[ea]) or np.isnan(slope[eb]):
+                continue
+            ga, gb = slope[ea], -slope[eb]
+            g = (w[b] - w[a]) / t_ab
+            top = max(w[a], w[b])
+            margin = sigma_w * top * top * (np.sqrt(2.0) / t_ab + max(noise[ea], noise[eb])) + bend * top * (reach[ea] + t_ab + reach[eb])
+            if (g < min(ga, gb) - margin or g > max(ga, gb) + margin) and abs(g) > max(abs(ga), abs(gb)) + margin:
+                out[f] = True
+                break
