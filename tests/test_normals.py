@@ -9,7 +9,7 @@ from hypothesis import strategies as st
 from scipy.spatial import cKDTree
 
 from scanmesh.errors import DegenerateInputError, InvalidDataError
-from scanmesh.normals import estimate_normals, orient_normals
+from scanmesh.normals import LINE_SPREAD, estimate_normals, orient_normals
 from scanmesh.synthetic import Blob, Sphere, Torus
 
 
@@ -57,7 +57,47 @@ def test_matches_lapack_eigh(n, k, seed):
     w, v = np.linalg.eigh(np.einsum("nki,nkj->nij", nb, nb))
     ref = v[:, :, 0]
     well_posed = w[:, 1] - w[:, 0] > 1e-6 * w[:, 2]  # smallest eigenvalue not (nearly) repeated
+    # neighbourhoods on a line (and those on the verge of it) are widened: not k's normals
+    well_posed &= w[:, 1] > 1.01 * LINE_SPREAD * w[:, 2]
     assert (_abs_cos(got, ref)[well_posed] > 1 - 1e-8).all()
+
+
+@pytest.mark.parametrize("ratio", [10, 20, 60])
+def test_a_plane_sampled_along_lines_has_the_plane_normal(ratio):
+    """Points along parallel lines ``ratio`` times farther apart than the points on each (a
+    line scanner's sampling): a point's 16 nearest lie on its own line, which leaves the
+    normal undetermined; the widened neighbourhood reaches the next lines."""
+    rng = np.random.default_rng(ratio)
+    step = 1.0 / ratio
+    u, v = np.meshgrid(np.arange(0.0, 12.0, step), np.arange(0.0, 6.0, 1.0))
+    uv = np.c_[u.ravel(), v.ravel()] + rng.normal(0.0, 0.02 * step, size=(u.size, 2))
+    axis = np.array([2.0, -1.0, 2.0]) / 3.0
+    e1 = np.cross(axis, [0.0, 0.0, 1.0])
+    e1 /= np.linalg.norm(e1)
+    e2 = np.cross(axis, e1)
+    pts = uv[:, :1] * e1 + uv[:, 1:] * e2
+    _, nbr = cKDTree(pts).query(pts, k=16)
+    assert np.mean(np.ptp(uv[nbr, 1], axis=1) < 0.5) > 0.9  # k=16 alone sees one line (but at the ends)
+    n = estimate_normals(pts)
+    assert _abs_cos(n, np.broadcast_to(axis, n.shape)).min() > np.cos(np.radians(1.0))
+
+
+def test_a_line_scan_of_a_room_has_the_walls_normals():
+    """A rotating line scanner (lines 4.5 degrees apart, points 0.3 degrees along them) in
+    the synthetic room, 2 mm noise: k=16 normals were more than 10 degrees off the wall,
+    floor or furniture face they lie on at 82% of the points (wrong about the line), the
+    widened ones at 10% (at edges and corners; 7% for a 1 x 1 degree scanner)."""
+    from scanmesh.synthetic import LineScanner, room, scan_scene
+
+    scene = room()
+    cloud = scan_scene(scene, LineScanner(4.5, 0.3), noise=0.002, seed=0, organized=False, parts=True)
+    labels = [name.split()[-1] for name in scene.part_names]
+    axis = np.array(["xyz".index(labels[p][0]) if len(labels[p]) == 2 and labels[p][0] in "xyz" else -1 for p in cloud.attributes["part"]])
+    on_box = axis >= 0
+    n = estimate_normals(cloud.points)
+    off = np.degrees(np.arccos(np.clip(np.abs(n[on_box, axis[on_box]]), 0.0, 1.0)))
+    assert np.median(off) < 2.0
+    assert np.mean(off > 10.0) < 0.15
 
 
 def test_tree_is_reused_and_inputs_untouched():

@@ -175,6 +175,26 @@ def test_no_plane_is_cut_by_the_range_step_rule_at_any_angle(seed):
             assert mesh.metadata["carved"]["range_step"] == 0, (sensor, organized)
 
 
+def test_grid_dropouts_are_bridged():
+    """1% of the returns missing at random: the grid's own faces leave a diamond open around
+    each; bridged, the grid path's boundary is about the unorganized path's (3,217 boundary
+    edges against 921 before, 1,234 after; coverage 98.2% -> 99.0%)."""
+    from scanmesh.synthetic import SphericalScanner, room, scan_scene
+
+    options = dict(noise=0.005, dropout=0.01, max_range=30.0, seed=0)
+    organized = scan_scene(room(), SphericalScanner(2.0, 2.0), **options)
+    unorganized = scan_scene(room(), SphericalScanner(2.0, 2.0), organized=False, **options)
+    grid = scanmesh.reconstruct(organized, method="spherical", quiet=True)
+    sphere = scanmesh.reconstruct(unorganized, method="spherical", quiet=True)
+    assert grid.metadata["connectivity"] == "grid"
+    qg, qs = scanmesh.quality(grid), scanmesh.quality(sphere)
+    assert qg.nonmanifold_edges == 0
+    # points where two carved fans touch: 12 before the bridging, 2 after (unorganized: 3)
+    assert qg.nonmanifold_vertices <= max(2 * qs.nonmanifold_vertices, 4)
+    assert qg.boundary_edges <= 1.5 * qs.boundary_edges
+    assert grid.metadata["unreferenced_vertices"] <= 0.001 * len(organized.points)
+
+
 def test_points_on_one_ray_keep_the_first_surface():
     cloud = room_scan(az_step=2.0, el_step=2.0, noise=0.0)
     behind = SENSOR + 1.5 * (cloud.points[:5] - SENSOR)  # the same directions, farther

@@ -29,7 +29,9 @@ def estimate_normals(points, *, k: int = 16, tree: cKDTree | None = None, worker
     """Unit normals ``(n, 3) float64`` of ``points (n, 3)``, **unoriented** (each sign arbitrary).
 
     Each normal is the eigenvector of the smallest eigenvalue of the covariance of the
-    point's ``k`` nearest neighbours, the point itself included (``k`` is capped at ``n``).
+    point's ``k`` nearest neighbours, the point itself included (``k`` is capped at ``n``),
+    or of 4 or 16 times as many where the ``k`` lie on a line (anisotropic sampling, as
+    along a line scanner's lines: :func:`neighbourhood_normals`).
     ``tree`` is a :class:`scipy.spatial.cKDTree` already built on ``points``, reused when given;
     ``workers``: threads of its neighbour query (cKDTree's meaning: -1 all cores).
     The neighbours are distinct points: a point stored several times has the normal of its
@@ -48,20 +50,19 @@ def estimate_normals(points, *, k: int = 16, tree: cKDTree | None = None, worker
     work, _ = to_working(pts)
     if tree is None:
         tree = cKDTree(work)
-        dist, nbr = tree.query(work, k=min(k, n), workers=workers)
     elif tree.n != n:
         raise ValueError(f"tree holds {tree.n} points but points has {n}")
     else:
-        dist, nbr = tree.query(pts, k=min(k, n), workers=workers)
+        work = pts  # the points the given tree holds
+    dist, nbr = tree.query(work, k=min(k, n), workers=workers)
     if not dist[:, 1].all():  # a point coincides with another: neighbours among the distinct points
         first, slot = first_occurrences(work)
         if len(first) < n:
             distinct = work[first]
             if len(distinct) < 3:
                 raise DegenerateInputError(f"estimate_normals needs at least 3 distinct points, got {len(distinct)} ({n} in all)")
-            _, nbr = cKDTree(distinct).query(distinct, k=min(k, len(distinct)), workers=workers)
-            return pca_normals(distinct, np.ascontiguousarray(nbr, dtype=np.int64))[slot]
-    return pca_normals(work, np.ascontiguousarray(nbr, dtype=np.int64))
+            return neighbourhood_normals(distinct, cKDTree(distinct), np.arange(len(distinct)), k, workers=workers)[slot]
+    return neighbourhood_normals(work, tree, np.arange(n), k, workers=workers, nbr=nbr)
 
 
 def orient_normals(points, normals, *, k: int = 16, viewpoint=None, outward: bool = True) -> np.ndarray:
@@ -175,18 +176,50 @@ def _propagate_signs(normals, edges, labels):
             normals[b, 2] = -normals[b, 2]
 
 
-def pca_normals(points: np.ndarray, nbr: np.ndarray) -> np.ndarray:
+LINE_SPREAD = 0.05
+"""A neighbourhood whose covariance's middle eigenvalue is below this share of its largest
+lies on a line: its spread across is under a fifth of its spread along."""
+
+WIDER = (4, 16)
+"""Factors by which :func:`neighbourhood_normals` widens a neighbourhood that lies on a line."""
+
+
+def pca_normals(points: np.ndarray, nbr: np.ndarray, *, spread: bool = False):
     """Unit normals ``(len(nbr), 3)``, unoriented, given the neighbour table ``nbr (r, k) int64``
     into ``points (n, 3)``: row ``i`` lists the points whose covariance gives normal ``i`` (for
     :func:`estimate_normals`, point ``i`` itself and its ``k - 1`` nearest; any subset of rows
-    gives the normals of those points only)."""
+    gives the normals of those points only). With ``spread``, also ``(r,)``: each
+    covariance's middle eigenvalue over its largest (near 0: the points lie on a line, and
+    the normal is any direction across it)."""
     out = np.empty((len(nbr), 3))
-    _pca_kernel(points, nbr, out)
-    return out
+    ratio = np.empty(len(nbr))
+    _pca_kernel(points, nbr, out, ratio)
+    return (out, ratio) if spread else out
+
+
+def neighbourhood_normals(points: np.ndarray, tree: cKDTree, rows: np.ndarray, k: int, *, workers: int = -1, nbr=None) -> np.ndarray:
+    """Unit normals ``(len(rows), 3)``, unoriented, of ``points[rows]`` from their ``k`` nearest
+    points (``tree``: a cKDTree on ``points``), each neighbourhood widened to
+    :data:`WIDER` times ``k`` points in turn while its points lie on a line
+    (:data:`LINE_SPREAD`): a line scanner's or a spinning LiDAR's points lie many times
+    closer along its lines than across them, and ``k`` nearest on one line leave the
+    normal undetermined. ``nbr``: the ``k`` nearest of ``rows``, when already queried."""
+    k = min(k, len(points))
+    if nbr is None:
+        _, nbr = tree.query(points[rows], k=k, workers=workers)
+    normals, ratio = pca_normals(points, np.ascontiguousarray(nbr.reshape(len(rows), k), dtype=np.int64), spread=True)
+    for factor in WIDER:
+        line = np.flatnonzero(ratio < LINE_SPREAD)
+        wide = min(factor * k, len(points))
+        if not len(line) or wide <= k:
+            break
+        _, nbr = tree.query(points[rows[line]], k=wide, workers=workers)
+        normals[line], ratio[line] = pca_normals(points, np.ascontiguousarray(nbr.reshape(len(line), wide), dtype=np.int64), spread=True)
+    return normals
 
 
 @njit(cache=True, nogil=True)  # register_global runs it beside another thread
-def _pca_kernel(points, nbr, out):
+def _pca_kernel(points, nbr, out, ratio):
     # A per-point 3x3 Jacobi solve in numba: about 2x faster than LAPACK's batched eigh
     # on (n, 3, 3) (bunny, 36k points, k=16: 20 ms against 43 ms, measured) and as accurate.
     n, k = nbr.shape
@@ -226,6 +259,8 @@ def _pca_kernel(points, nbr, out):
             m = 1
         if a[2, 2] < a[m, m]:
             m = 2
+        top = max(a[0, 0], max(a[1, 1], a[2, 2]))
+        ratio[i] = (a[0, 0] + a[1, 1] + a[2, 2] - top - a[m, m]) / top if top > 0.0 else 0.0
         norm = np.sqrt(v[0, m] ** 2 + v[1, m] ** 2 + v[2, m] ** 2)
         out[i, 0] = v[0, m] / norm
         out[i, 1] = v[1, m] / norm

@@ -25,7 +25,7 @@ from ..distinct import distinct_points, nearest_distinct_distances
 from ..errors import DegenerateInputError
 from ..geometry import Mesh, PointCloud, check_finite, real_points
 from ..interop import coerce
-from ..normals import pca_normals
+from ..normals import neighbourhood_normals
 from ..transforms import is_rotation, rotation_angle_deg
 from .result import Alignment
 from .voxel import box_diagonal, voxel_down_sample
@@ -431,8 +431,7 @@ class _Level:
         missing = np.unique(j[~self._known[j]])
         if len(missing):
             # the full cloud's normals cost ~100 ms at 40k points; ICP touches a fraction of them
-            _, nbr = self.tree.query(self.target[missing], k=min(16, len(self.target)), workers=query_workers(len(missing)))
-            self._normals[missing] = pca_normals(self.target, np.ascontiguousarray(nbr, dtype=np.int64))
+            self._normals[missing] = neighbourhood_normals(self.target, self.tree, missing, 16, workers=query_workers(len(missing)))
             self._known[missing] = True
         return self._normals[j]
 

@@ -251,18 +251,44 @@ def _nearest_on_ray(faces: np.ndarray, directions: np.ndarray, distance: np.ndar
 
 
 def _wrapped_faces(grid: np.ndarray, directions: np.ndarray) -> tuple[np.ndarray, bool]:
-    """The grid's faces, ``(m, 3)`` int64, joined across the seam when the columns go once
-    around the sensor: the last column's directions lie within one and a half column steps
+    """The grid's faces, ``(m, 3)`` int64, with its dropouts bridged (:func:`_dropout_faces`),
+    joined across the seam when the columns go once around the sensor: the last column's directions lie within one and a half column steps
     of the first's (then the last column is joined to the first), or within a quarter of a
     step (the last column repeats the first, as scanners recording 0 and 360 degrees do:
     the first takes its place, and its points stay unreferenced)."""
     from ..organized import grid_triangles
 
     seam, step = _seam_gap(grid, directions)
-    if not seam < 1.5 * step:
-        return np.asarray(grid_triangles(grid), dtype=np.int64), False
-    g = np.hstack([grid if seam > 0.25 * step else grid[:, :-1], grid[:, :1]])
-    return np.asarray(grid_triangles(g), dtype=np.int64), True
+    wrapped = bool(seam < 1.5 * step)
+    if wrapped:
+        grid = np.hstack([grid if seam > 0.25 * step else grid[:, :-1], grid[:, :1]])
+    faces = np.asarray(grid_triangles(grid), dtype=np.int64)
+    # joined, the first column's dropouts have the last column to their left
+    around = np.hstack([grid[:, -2:-1], grid]) if wrapped else grid
+    return np.concatenate([faces, _dropout_faces(around, directions)]), wrapped
+
+
+def _dropout_faces(grid: np.ndarray, directions: np.ndarray) -> np.ndarray:
+    """Two faces ``(2m, 3)`` int64 over each missing cell of ``grid`` whose eight neighbours
+    are all there (a dropout: the grid's own faces leave a diamond open around it), split
+    along the diamond's shorter diagonal on the sphere; counter-clockwise in (column, row)
+    like :func:`scanmesh.organized.grid_triangles`' faces. The carving judges them as it
+    judges the others."""
+    g = np.asarray(grid)
+    if g.shape[0] < 3 or g.shape[1] < 3:
+        return np.empty((0, 3), np.int64)
+    inner = g[1:-1, 1:-1] < 0
+    for dr in (-1, 0, 1):
+        for dc in (-1, 0, 1):
+            if dr or dc:
+                inner &= g[1 + dr:g.shape[0] - 1 + dr, 1 + dc:g.shape[1] - 1 + dc] >= 0
+    r, c = np.nonzero(inner)
+    r, c = r + 1, c + 1
+    north, south, west, east = g[r - 1, c], g[r + 1, c], g[r, c - 1], g[r, c + 1]
+    across = _angles(directions, west, east) <= _angles(directions, north, south)
+    first = np.where(across[:, None], np.c_[west, north, east], np.c_[north, east, south])
+    second = np.where(across[:, None], np.c_[west, east, south], np.c_[north, south, west])
+    return np.concatenate([first, second]).astype(np.int64)
 
 
 def _seam_gap(grid: np.ndarray, directions: np.ndarray) -> tuple[float, float]:

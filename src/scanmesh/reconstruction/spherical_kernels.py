@@ -165,11 +165,16 @@ def carve(d, r, faces, short, long_, axis, edge_factor, tan_angle, depth_noise, 
 @njit(cache=True)
 def side_slopes(d, w, indptr, indices, across_cos, slope, noise, reach):
     """For every CSR entry ``e`` (an edge from point ``a`` to ``b = indices[e]``): ``slope[e]``
-    the slope (per radian) of ``w`` at ``a`` towards ``b`` from the plane fitted to ``w``
-    over the neighbours of ``a`` more than ``arccos(across_cos)`` from that direction
-    (``a``'s own side of the edge), ``noise[e]`` the factor by which its standard deviation
-    exceeds one point's noise in ``w``, ``reach[e]`` the largest of those neighbours'
-    angles; NaN slope when they leave the gradient undetermined."""
+    the gradient of ``w`` at ``a`` along the tangent towards ``b`` (per radian) from the
+    plane fitted over the neighbours of ``a`` more than ``arccos(across_cos)`` from that
+    direction (``a``'s own side of the edge), ``noise[e]`` the factor by which its
+    standard deviation exceeds one point's noise in ``w``, ``reach[e]`` the largest of
+    those neighbours' angles; NaN slope when they leave the gradient undetermined.
+
+    The fit is exact for a plane: its ``w`` is ``q . u`` over unit directions ``u``, and
+    with ``q = w_a d_a + G`` (``G`` tangent at ``a``) a neighbour at angle ``theta`` has
+    ``w_j - w_a + w_a (1 - cos theta) = G . d_j``, linear in the tangent components of
+    ``d_j`` (``sin theta`` along its bearing)."""
     n = d.shape[0]
     width = int(np.max(indptr[1:] - indptr[:-1])) if n else 0
     ring = np.empty(width, np.int64)
@@ -187,6 +192,7 @@ def side_slopes(d, w, indptr, indices, across_cos, slope, noise, reach):
             ring[k] = j
             length[k] = _angle(d, a, j)
             k += 1
+        wa = w[a]
         for e in range(indptr[a], indptr[a + 1]):
             slope[e], noise[e], reach[e] = np.nan, 0.0, 0.0
         for own in range(k):
@@ -201,9 +207,10 @@ def side_slopes(d, w, indptr, indices, across_cos, slope, noise, reach):
                 cos = tangent[q, 0] * t0 + tangent[q, 1] * t1 + tangent[q, 2] * t2
                 if q == own or cos >= across_cos:
                     continue
-                x = length[q] * cos
-                y = length[q] * (tangent[q, 0] * s0 + tangent[q, 1] * s1 + tangent[q, 2] * s2)
-                dw = w[ring[q]] - w[a]
+                sin = np.sin(length[q])
+                x = sin * cos
+                y = sin * (tangent[q, 0] * s0 + tangent[q, 1] * s1 + tangent[q, 2] * s2)
+                dw = w[ring[q]] - wa + wa * (1.0 - np.cos(length[q]))
                 sxx += x * x
                 sxy += x * y
                 syy += y * y
@@ -235,16 +242,17 @@ def range_steps(d, r, faces, indptr, indices, across_cos, sigma_w, bend, out):
     """``out[f]`` when an edge of face ``f`` steps in inverse range (``w = 1 / r``) by more
     than the surfaces on either side of it explain.
 
-    ``w`` of a plane is linear in the direction, at any angle to the ray, so the slope of
-    ``w`` along an edge ``a -> b`` lies between the slopes towards the other end that the
-    two ends' own sides give (:func:`side_slopes`) on one surface, across a crease between
-    two and over a surface that bends one way. An edge outside that interval, and steeper
-    than both sides, by more than the noise allows joins two surfaces, one hidden behind
-    the other. (Steeper: where each side is itself a step, as on a surface one sampling
-    line wide, the edge is not judged.) The allowance: 6 standard deviations of the
-    slopes' noise, from ``sigma_w(w) = sigma_r w^2`` (``sigma_w`` is ``6 sigma_r``), plus
-    ``bend`` times ``w`` times the angle spanned (a plane's slope turns by up to ``w`` per
-    radian). Edges with either end's side undetermined are not judged."""
+    ``w`` of a plane is linear in the direction, at any angle to the ray, so the chord
+    slope ``(w_b - w_a) / sin(theta)`` of an edge ``a -> b`` equals what each end's own side
+    (:func:`side_slopes`, less the turning ``w (1 - cos theta) / sin theta`` of a plane over
+    the edge) predicts on one surface, and lies between the two predictions across a crease
+    and over a surface that bends one way. An edge outside that interval, and steeper than
+    both sides, by more than the noise allows joins two surfaces, one hidden behind the
+    other. (Steeper: where each side is itself a step, as on a surface one sampling line
+    wide, the edge is not judged.) The allowance: 6 standard deviations of the slopes'
+    noise, from ``sigma_w(w) = sigma_r w^2`` (``sigma_w`` is ``6 sigma_r``), plus ``bend``
+    times ``w`` times the angle spanned (curved surfaces). Edges with either end's side
+    undetermined are not judged."""
     w = 1.0 / r
     m = indices.shape[0]
     slope, noise, reach = np.empty(m), np.empty(m), np.empty(m)
@@ -257,10 +265,12 @@ def range_steps(d, r, faces, indptr, indices, across_cos, sigma_w, bend, out):
             t_ab = _angle(d, a, b)
             if ea < 0 or eb < 0 or t_ab == 0.0 or np.isnan(slope[ea]) or np.isnan(slope[eb]):
                 continue
-            ga, gb = slope[ea], -slope[eb]
-            g = (w[b] - w[a]) / t_ab
+            sin = np.sin(t_ab)
+            turn = (1.0 - np.cos(t_ab)) / sin
+            g = (w[b] - w[a]) / sin
+            ga, gb = slope[ea] - w[a] * turn, -slope[eb] + w[b] * turn
             top = max(w[a], w[b])
-            margin = sigma_w * top * top * (np.sqrt(2.0) / t_ab + max(noise[ea], noise[eb])) + bend * top * (reach[ea] + t_ab + reach[eb])
+            margin = sigma_w * top * top * (np.sqrt(2.0) / sin + max(noise[ea], noise[eb])) + bend * top * (reach[ea] + t_ab + reach[eb])
             if (g < min(ga, gb) - margin or g > max(ga, gb) + margin) and abs(g) > max(abs(ga), abs(gb)) + margin:
                 out[f] = True
                 break
