@@ -325,9 +325,9 @@ def _angles(directions: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
 
 
 def _carve(directions, distance, faces, n, max_edge_factor: float, max_view_angle_deg: float):
-    """``(long_edge, depth_jump, short, long, noise)``: the two carving masks of ``faces``
-    (see the module doc), each point's short and long sampling step (radians, NaN for
-    points in no face) and the range noise (the robust spread of the range second
+    """``(long_edge, depth_jump, range_step, short, long, noise)``: the three carving masks
+    of ``faces`` (see the module doc), each point's short and long sampling step (radians,
+    NaN for points in no face) and the range noise (the robust spread of the range second
     differences, in the points' units)."""
     from . import spherical_kernels as kernels
 
