@@ -168,20 +168,22 @@ def side_slopes(d, w, indptr, indices, across_cos, slope, noise, reach):
     the gradient of ``w`` at ``a`` along the tangent towards ``b`` (per radian) from the
     plane fitted over the neighbours of ``a`` more than ``arccos(across_cos)`` from that
     direction (``a``'s own side of the edge), ``noise[e]`` the factor by which its
-    standard deviation exceeds one point's noise in ``w``, ``reach[e]`` the largest of
-    those neighbours' angles; NaN slope when they leave the gradient undetermined.
+    standard deviation exceeds one point's noise in ``w``, ``reach[e]`` the largest chord
+    to those neighbours; NaN slope when they leave the gradient undetermined.
 
     The fit is exact for a plane: its ``w`` is ``q . u`` over unit directions ``u``, and
-    with ``q = w_a d_a + G`` (``G`` tangent at ``a``) a neighbour at angle ``theta`` has
-    ``w_j - w_a + w_a (1 - cos theta) = G . d_j``, linear in the tangent components of
-    ``d_j`` (``sin theta`` along its bearing)."""
+    with ``q = w_a d_a + G`` (``G`` tangent at ``a``) a neighbour ``j`` has
+    ``w_j - w_a + w_a (1 - d_a . d_j) = G . d_j``, linear in the tangent components of
+    ``d_j``; ``1 - d_a . d_j`` is half the squared chord, free of cancellation."""
     n = d.shape[0]
     width = int(np.max(indptr[1:] - indptr[:-1])) if n else 0
     ring = np.empty(width, np.int64)
     tangent = np.empty((width, 3))
-    length = np.empty(width)
+    lift = np.empty(width)
+    chord = np.empty(width)
     for a in range(n):
         k = 0
+        wa = w[a]
         for e in range(indptr[a], indptr[a + 1]):
             j = indices[e]
             seen = False
@@ -190,9 +192,10 @@ def side_slopes(d, w, indptr, indices, across_cos, slope, noise, reach):
             if seen or not _tangent(d, a, j, tangent[k]):
                 continue
             ring[k] = j
-            length[k] = _angle(d, a, j)
+            c2 = (d[a, 0] - d[j, 0]) ** 2 + (d[a, 1] - d[j, 1]) ** 2 + (d[a, 2] - d[j, 2]) ** 2
+            chord[k] = np.sqrt(c2)
+            lift[k] = w[j] - wa + wa * 0.5 * c2
             k += 1
-        wa = w[a]
         for e in range(indptr[a], indptr[a + 1]):
             slope[e], noise[e], reach[e] = np.nan, 0.0, 0.0
         for own in range(k):
@@ -204,19 +207,17 @@ def side_slopes(d, w, indptr, indices, across_cos, slope, noise, reach):
             sxx = sxy = syy = sxw = syw = 0.0
             farthest = 0.0
             for q in range(k):
-                cos = tangent[q, 0] * t0 + tangent[q, 1] * t1 + tangent[q, 2] * t2
-                if q == own or cos >= across_cos:
+                if q == own or tangent[q, 0] * t0 + tangent[q, 1] * t1 + tangent[q, 2] * t2 >= across_cos:
                     continue
-                sin = np.sin(length[q])
-                x = sin * cos
-                y = sin * (tangent[q, 0] * s0 + tangent[q, 1] * s1 + tangent[q, 2] * s2)
-                dw = w[ring[q]] - wa + wa * (1.0 - np.cos(length[q]))
+                j = ring[q]
+                x = d[j, 0] * t0 + d[j, 1] * t1 + d[j, 2] * t2
+                y = d[j, 0] * s0 + d[j, 1] * s1 + d[j, 2] * s2
                 sxx += x * x
                 sxy += x * y
                 syy += y * y
-                sxw += x * dw
-                syw += y * dw
-                farthest = max(farthest, length[q])
+                sxw += x * lift[q]
+                syw += y * lift[q]
+                farthest = max(farthest, chord[q])
             det = sxx * syy - sxy * sxy
             if not det > 1e-3 * (sxx + syy) ** 2:
                 continue
@@ -252,25 +253,38 @@ def range_steps(d, r, faces, indptr, indices, across_cos, sigma_w, bend, out):
     wide, the edge is not judged.) The allowance: 6 standard deviations of the slopes'
     noise, from ``sigma_w(w) = sigma_r w^2`` (``sigma_w`` is ``6 sigma_r``), plus ``bend``
     times ``w`` times the angle spanned (curved surfaces). Edges with either end's side
-    undetermined are not judged."""
+    undetermined are not judged. Each edge is judged once, from its lower end."""
     w = 1.0 / r
+    n = d.shape[0]
     m = indices.shape[0]
     slope, noise, reach = np.empty(m), np.empty(m), np.empty(m)
     side_slopes(d, w, indptr, indices, across_cos, slope, noise, reach)
+    step = np.zeros(m, np.bool_)
+    for a in range(n):
+        for ea in range(indptr[a], indptr[a + 1]):
+            b = indices[ea]
+            if b < a or np.isnan(slope[ea]):
+                continue
+            eb = _entry(indptr, indices, b, a)
+            if eb < 0 or np.isnan(slope[eb]):
+                continue
+            c2 = (d[a, 0] - d[b, 0]) ** 2 + (d[a, 1] - d[b, 1]) ** 2 + (d[a, 2] - d[b, 2]) ** 2
+            if c2 == 0.0:
+                continue
+            # sin(theta) and (1 - cos(theta)) / sin(theta) from the chord
+            sin = np.sqrt(c2 * (1.0 - 0.25 * c2))
+            turn = 0.5 * c2 / sin
+            g = (w[b] - w[a]) / sin
+            ga, gb = slope[ea] - w[a] * turn, -slope[eb] + w[b] * turn
+            top = max(w[a], w[b])
+            margin = sigma_w * top * top * (np.sqrt(2.0) / sin + max(noise[ea], noise[eb])) + bend * top * (reach[ea] + np.sqrt(c2) + reach[eb])
+            if (g < min(ga, gb) - margin or g > max(ga, gb) + margin) and abs(g) > max(abs(ga), abs(gb)) + margin:
+                step[ea] = True
     for f in range(faces.shape[0]):
         out[f] = False
         for k in range(3):
             a, b = faces[f, k], faces[f, (k + 1) % 3]
-            ea, eb = _entry(indptr, indices, a, b), _entry(indptr, indices, b, a)
-            t_ab = _angle(d, a, b)
-            if ea < 0 or eb < 0 or t_ab == 0.0 or np.isnan(slope[ea]) or np.isnan(slope[eb]):
-                continue
-            sin = np.sin(t_ab)
-            turn = (1.0 - np.cos(t_ab)) / sin
-            g = (w[b] - w[a]) / sin
-            ga, gb = slope[ea] - w[a] * turn, -slope[eb] + w[b] * turn
-            top = max(w[a], w[b])
-            margin = sigma_w * top * top * (np.sqrt(2.0) / sin + max(noise[ea], noise[eb])) + bend * top * (reach[ea] + t_ab + reach[eb])
-            if (g < min(ga, gb) - margin or g > max(ga, gb) + margin) and abs(g) > max(abs(ga), abs(gb)) + margin:
+            e = _entry(indptr, indices, min(a, b), max(a, b))
+            if e >= 0 and step[e]:
                 out[f] = True
                 break
