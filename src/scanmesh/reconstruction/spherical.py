@@ -228,7 +228,7 @@ def _sphere_faces(directions: np.ndarray, distance: np.ndarray, seen: np.ndarray
     # nearest first, so that of the points on one ray the first occurrence is the first surface
     index = index[np.argsort(distance[index], kind="stable")]
     first, _ = first_occurrences(directions[index])
-    keep = index[first]
+    keep = np.sort(index[first])  # the input order (Morton, for the unorganized path)
     if len(keep) < 4:
         raise DegenerateInputError(f"reconstruct_spherical: {len(keep)} distinct directions from the sensor; a triangulation needs 4")
     try:
