@@ -31,7 +31,7 @@ def adjacency(faces, n):
     return counts, indices
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _angle(d, a, b):
     """The angle between unit vectors ``d[a]`` and ``d[b]`` (radians, accurate when small)."""
     x = d[a, 0] - d[b, 0]
@@ -41,7 +41,7 @@ def _angle(d, a, b):
     return 2.0 * np.arcsin(min(half, 1.0))
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _tangent(d, a, b, out):
     """``out`` = the unit tangent at ``d[a]`` towards ``d[b]``; False when they coincide."""
     dot = d[a, 0] * d[b, 0] + d[a, 1] * d[b, 1] + d[a, 2] * d[b, 2]
@@ -229,7 +229,7 @@ def side_slopes(d, w, indptr, indices, across_cos, slope, noise, reach):
                     reach[e] = farthest
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _entry(indptr, indices, a, b):
     """The CSR entry of the edge from ``a`` to ``b`` (-1 when there is none)."""
     for e in range(indptr[a], indptr[a + 1]):
