@@ -288,3 +288,76 @@ def range_steps(d, r, faces, indptr, indices, across_cos, sigma_w, bend, out):
             if e >= 0 and step[e]:
                 out[f] = True
                 break
+
+
+@njit(cache=True)
+def hanging_fans(faces, n, largest_dropped, drop):
+    """Marks in ``drop (m,)`` the faces of ``faces (m, 3)`` not yet marked that lie in a fan of
+    at most ``largest_dropped`` faces at a point with another fan at least as large (of
+    equal fans, the one holding the lowest face stays); returns how many it marked. A fan:
+    the faces at a point joined through the edges at it that two of them share."""
+    m = faces.shape[0]
+    start = np.zeros(n + 1, np.int64)
+    for f in range(m):
+        if not drop[f]:
+            for k in range(3):
+                start[faces[f, k] + 1] += 1
+    for v in range(n):
+        start[v + 1] += start[v]
+    around = np.empty(start[n], np.int64)
+    fill = start[:-1].copy()
+    for f in range(m):
+        if not drop[f]:
+            for k in range(3):
+                v = faces[f, k]
+                around[fill[v]] = f
+                fill[v] += 1
+    width = int(np.max(start[1:] - start[:-1])) if n else 0
+    root = np.empty(width, np.int64)
+    size = np.empty(width, np.int64)
+    marked = 0
+    for v in range(n):
+        lo, k = start[v], start[v + 1] - start[v]
+        if k < 2:
+            continue
+        for i in range(k):
+            root[i] = i
+        # faces i, j at v join when they share a corner other than v (an edge at v)
+        for i in range(k):
+            fi = around[lo + i]
+            for j in range(i + 1, k):
+                fj = around[lo + j]
+                shared = False
+                for a in range(3):
+                    x = faces[fi, a]
+                    if x == v:
+                        continue
+                    for b in range(3):
+                        shared = shared or faces[fj, b] == x
+                if shared:
+                    ri, rj = i, j
+                    while root[ri] != ri:
+                        ri = root[ri]
+                    while root[rj] != rj:
+                        rj = root[rj]
+                    if ri != rj:
+                        root[max(ri, rj)] = min(ri, rj)
+        for i in range(k):
+            r = i
+            while root[r] != r:
+                r = root[r]
+            root[i] = r
+            size[i] = 0
+        for i in range(k):
+            size[root[i]] += 1
+        best = 0
+        for i in range(k):
+            if root[i] == i and size[i] > size[best]:
+                best = i
+        if size[best] == k:
+            continue
+        for i in range(k):
+            if root[i] != best and size[root[i]] <= largest_dropped and not drop[around[lo + i]]:
+                drop[around[lo + i]] = True
+                marked += 1
+    return marked
