@@ -11,24 +11,41 @@ from numba import njit
 
 
 @njit(cache=True)
+def vertex_faces(faces, n, drop):
+    """CSR ``(start (n+1,), around)`` of the faces of ``faces (m, 3)`` at each point, in face
+    order, leaving out those marked in ``drop (m,)``."""
+    m = faces.shape[0]
+    start = np.zeros(n + 1, np.int64)
+    for f in range(m):
+        if not drop[f]:
+            for k in range(3):
+                start[faces[f, k] + 1] += 1
+    for v in range(n):
+        start[v + 1] += start[v]
+    around = np.empty(start[n], np.int64)
+    fill = start[:-1].copy()
+    for f in range(m):
+        if not drop[f]:
+            for k in range(3):
+                v = faces[f, k]
+                around[fill[v]] = f
+                fill[v] += 1
+    return start, around
+
+
+@njit(cache=True)
 def adjacency(faces, n):
     """CSR adjacency ``(indptr (n+1,), indices)`` of ``faces (m, 3)``: each face's two other
     corners under each corner (an edge shared by two faces is listed twice)."""
-    counts = np.zeros(n + 1, np.int64)
-    for f in range(faces.shape[0]):
-        for k in range(3):
-            counts[faces[f, k] + 1] += 2
-    for i in range(n):
-        counts[i + 1] += counts[i]
-    indices = np.empty(counts[n], np.int64)
-    fill = counts[:-1].copy()
-    for f in range(faces.shape[0]):
-        for k in range(3):
-            a = faces[f, k]
-            indices[fill[a]] = faces[f, (k + 1) % 3]
-            indices[fill[a] + 1] = faces[f, (k + 2) % 3]
-            fill[a] += 2
-    return counts, indices
+    start, around = vertex_faces(faces, n, np.zeros(faces.shape[0], np.bool_))
+    indices = np.empty(2 * around.shape[0], np.int64)
+    for v in range(n):
+        for i in range(start[v], start[v + 1]):
+            f = around[i]
+            k = 0 if faces[f, 0] == v else (1 if faces[f, 1] == v else 2)
+            indices[2 * i] = faces[f, (k + 1) % 3]
+            indices[2 * i + 1] = faces[f, (k + 2) % 3]
+    return 2 * start, indices
 
 
 @njit(cache=True)
@@ -296,22 +313,7 @@ def hanging_fans(faces, n, largest_dropped, drop):
     at most ``largest_dropped`` faces at a point with another fan at least as large (of
     equal fans, the one holding the lowest face stays); returns how many it marked. A fan:
     the faces at a point joined through the edges at it that two of them share."""
-    m = faces.shape[0]
-    start = np.zeros(n + 1, np.int64)
-    for f in range(m):
-        if not drop[f]:
-            for k in range(3):
-                start[faces[f, k] + 1] += 1
-    for v in range(n):
-        start[v + 1] += start[v]
-    around = np.empty(start[n], np.int64)
-    fill = start[:-1].copy()
-    for f in range(m):
-        if not drop[f]:
-            for k in range(3):
-                v = faces[f, k]
-                around[fill[v]] = f
-                fill[v] += 1
+    start, around = vertex_faces(faces, n, drop)
     width = int(np.max(start[1:] - start[:-1])) if n else 0
     root = np.empty(width, np.int64)
     size = np.empty(width, np.int64)
