@@ -197,6 +197,21 @@ def test_grid_dropouts_are_bridged():
     assert grid.metadata["unreferenced_vertices"] <= 0.001 * len(organized.points)
 
 
+@pytest.mark.parametrize("noise", [0.0, 0.005])
+def test_the_faces_do_not_depend_on_the_order_of_the_points(noise):
+    """Unorganized points are taken in Morton order on the sphere and the faces given back
+    in the input's numbering: a shuffled cloud gives the same faces, relabelled."""
+    from scanmesh.synthetic import LineScanner, room, scan_scene
+
+    cloud = scan_scene(room(), LineScanner(4.5, 0.3), noise=noise, dropout=0.01, organized=False, seed=0)
+    shuffle = np.random.default_rng(1).permutation(len(cloud.points))
+    mesh = scanmesh.reconstruct(cloud, method="spherical", quiet=True)
+    again = scanmesh.reconstruct(cloud.with_(points=cloud.points[shuffle]), method="spherical", quiet=True)
+    rows = [np.unique(np.sort(f, axis=1), axis=0) for f in (mesh.faces, shuffle[again.faces])]
+    assert len(rows[0]) == len(mesh.faces) and np.array_equal(*rows)
+    assert mesh.metadata["carved"] == again.metadata["carved"]
+
+
 def test_points_on_one_ray_keep_the_first_surface():
     cloud = room_scan(az_step=2.0, el_step=2.0, noise=0.0)
     behind = SENSOR + 1.5 * (cloud.points[:5] - SENSOR)  # the same directions, farther
