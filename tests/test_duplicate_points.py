@@ -15,11 +15,13 @@ import functools
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 import scanmesh
 from scanmesh.cli import info as info_verb
 from scanmesh.cli import main as cli_main
-from scanmesh.distinct import first_occurrences
+from scanmesh.distinct import first_occurrences, sorted_unique
 from scanmesh.geometry import PointCloud
 from scanmesh.io.conf import read_conf
 from scanmesh.normals import estimate_normals, orient_normals
@@ -434,3 +436,12 @@ def test_round_trip_on_the_kinect_pair(shared_data):
 def test_round_trip_on_the_doubled_pcd_files(pcd_files, shared_data):
     files = pcd_files["doubled"]
     _round_trip(scanmesh.read(files["bun4"]), scanmesh.read(files["bun0"]), _spacing(_points(shared_data, "bun0")))
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.lists(st.integers(-5, 40), max_size=60), st.sampled_from([np.int32, np.int64]), st.integers(1, 3))
+def test_sorted_unique_is_numpys_unique(values, dtype, columns):
+    a = np.array(values, dtype=dtype)
+    a = a[: len(a) - len(a) % columns].reshape(-1, columns)
+    got = sorted_unique(a)
+    assert got.dtype == a.dtype and np.array_equal(got, np.unique(a))

@@ -10,6 +10,8 @@ normal in scanmesh comes from the distinct points:
   duplicates).
 - :func:`nearest_distinct_distances` — each query's distance to the nearest point of a
   tree at a *non-zero* distance, so that a tree holding duplicates still gives spacings.
+- :func:`sorted_unique` — the distinct values of an integer array, sorted (``np.unique``,
+  faster).
 """
 
 from __future__ import annotations
@@ -18,6 +20,16 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from . import graph_kernels
+
+
+def sorted_unique(values) -> np.ndarray:
+    """The distinct values of the integer array ``values`` (any shape), ascending, 1-D, as
+    ``np.unique(values)`` gives them. numpy 2.4's ``np.unique`` finds an integer array's values by hashing, which
+    measured 4-30x slower than sorting here (945k face indices: 250 ms against 8 ms)."""
+    flat = np.sort(np.asarray(values), axis=None)
+    if flat.size < 2:
+        return flat
+    return flat[np.concatenate(([True], flat[1:] != flat[:-1]))]
 
 
 def first_occurrences(points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

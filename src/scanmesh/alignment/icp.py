@@ -21,7 +21,7 @@ from scipy.spatial import cKDTree
 from scipy.spatial.transform import Rotation
 
 from .. import row_threads
-from ..distinct import distinct_points, nearest_distinct_distances
+from ..distinct import distinct_points, nearest_distinct_distances, sorted_unique
 from ..errors import DegenerateInputError
 from ..geometry import Mesh, PointCloud, check_finite, real_points
 from ..interop import coerce
@@ -428,7 +428,7 @@ class _Level:
         if self._known is None:
             self._normals = np.empty((len(self.target), 3))
             self._known = np.zeros(len(self.target), dtype=bool)
-        missing = np.unique(j[~self._known[j]])
+        missing = sorted_unique(j[~self._known[j]])
         if len(missing):
             # the full cloud's normals cost ~100 ms at 40k points; ICP touches a fraction of them
             self._normals[missing] = neighbourhood_normals(self.target, self.tree, missing, 16, workers=query_workers(len(missing)))

@@ -27,6 +27,8 @@ from numba import njit
 
 from scanmesh.predicates import orient2d_xy, orient3d_xyz
 
+from ..distinct import sorted_unique
+
 
 @njit(cache=True, inline="always")
 def orient_points(P, a, b, c, d):
@@ -263,7 +265,7 @@ def incremental_hull(P: np.ndarray, seeds: np.ndarray) -> np.ndarray:
     ``seeds``: four indices of affinely independent points (the first tetrahedron).
     """
     faces = _incremental(P, seeds)
-    used = np.unique(faces)
+    used = sorted_unique(faces)
     used = used[np.lexsort((P[used, 2], P[used, 1], P[used, 0]))]
     rep = _lowest_equal(P, used)
     remap = np.zeros(len(P), dtype=np.int64)

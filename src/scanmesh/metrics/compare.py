@@ -6,6 +6,7 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
+from ..distinct import sorted_unique
 from ..errors import InvalidDataError
 from ..geometry import Mesh
 from ..interop import coerce
@@ -147,7 +148,7 @@ def compare(mesh: Mesh, reference: Mesh, *, samples: int = 200_000, seed: int = 
 
     points = []
     for index, m in enumerate((mesh, reference)):
-        used = np.unique(m.faces)
+        used = sorted_unique(m.faces)
         check_finite(m.vertices, f"compare ({'mesh' if index == 0 else 'reference'} vertices)", used)
         points.append(np.concatenate([m.vertices[used], sample_surface(m.vertices, m.faces, int(samples), seed=seed + index)]))
     d_to, _, _ = TriangleBVH(reference.vertices, reference.faces).query(points[0])

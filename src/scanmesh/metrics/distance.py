@@ -18,6 +18,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
+from ..distinct import sorted_unique
 from ..geometry import Mesh, check_finite, real_points
 from ..interop import coerce, coerce_points
 
@@ -46,7 +47,7 @@ def point_to_mesh_distance(points, mesh: Mesh) -> tuple[np.ndarray, np.ndarray, 
         raise TypeError(f"point_to_mesh_distance expects a scanmesh Mesh, got {type(mesh).__name__}")
     if not len(mesh.faces):
         raise InvalidDataError("point_to_mesh_distance: the mesh has no faces", hint="measure against a mesh with triangles")
-    check_finite(mesh.vertices, "point_to_mesh_distance (mesh vertices)", np.unique(mesh.faces))
+    check_finite(mesh.vertices, "point_to_mesh_distance (mesh vertices)", sorted_unique(mesh.faces))
     return TriangleBVH(mesh.vertices, mesh.faces).query(P)
 
 

@@ -6,6 +6,7 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
+from ..distinct import sorted_unique
 from ..geometry import Mesh
 from ..interop import coerce
 
@@ -118,7 +119,7 @@ def quality(mesh: Mesh) -> Quality:
         )
     return Quality(
         vertices=n,
-        used_vertices=len(np.unique(F)),
+        used_vertices=len(sorted_unique(F)),
         faces=len(F),
         degenerate_faces=int(len(F) - np.count_nonzero(good)),
         boundary_edges=int(np.count_nonzero(table.counts == 1)),

@@ -16,6 +16,7 @@ from fractions import Fraction
 
 import numpy as np
 
+from ..distinct import sorted_unique
 from ..errors import InvalidDataError
 from ..geometry import Mesh
 
@@ -120,7 +121,7 @@ def recovered_faces(mesh: Mesh, reference: Mesh) -> np.ndarray:
     """
     ref_id = _row_ids(reference.vertices)  # reference vertices with equal coordinates are one vertex
     match = vertex_match(mesh, reference)
-    used = np.unique(mesh.faces)
+    used = sorted_unique(mesh.faces)
     missing = used[match[used] < 0]
     if len(missing):
         raise InvalidDataError(

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..distinct import sorted_unique
 from ..mesh_topology import boundary_edges, face_components
 from ..metrics.measures import signed_volume
 
@@ -30,7 +31,7 @@ def turned_outward(points: np.ndarray, faces: np.ndarray, *, single_closed: bool
     if len(border):
         at = np.zeros(len(points), np.int64) - 1
         at[faces.reshape(-1)] = np.repeat(label, 3)
-        open_part[np.unique(at[border[:, 0]])] = True
+        open_part[sorted_unique(at[border[:, 0]])] = True
     closed = [c for c in range(count) if not open_part[c]]
     volume = {c: signed_volume(points, faces[label == c]) for c in closed}
     turned = []

@@ -60,6 +60,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..distinct import sorted_unique
 from ..errors import DegenerateInputError
 from ..geometry import Mesh, PointCloud, as_points, check_finite, index_dtype
 from .range_scan import carving_limits
@@ -279,7 +280,7 @@ def _nearest_on_ray(faces: np.ndarray, directions: np.ndarray, distance: np.ndar
     the surface the ray met first."""
     from scipy.spatial import cKDTree
 
-    vertices = np.unique(faces)
+    vertices = sorted_unique(faces)
     spare = np.setdiff1d(np.flatnonzero(seen), vertices, assume_unique=True)
     if not len(spare):
         return faces

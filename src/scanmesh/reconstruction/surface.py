@@ -24,7 +24,7 @@ from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
 from scipy.spatial import cKDTree
 
-from scanmesh.distinct import first_occurrences
+from scanmesh.distinct import first_occurrences, sorted_unique
 from scanmesh.errors import DegenerateInputError, InvalidDataError
 from scanmesh.geometry import Mesh, PointCloud, check_finite, index_dtype, real_points
 from scanmesh.grid_neighbours import PointIndex
@@ -335,7 +335,7 @@ def _without_pieces(points: np.ndarray, faces: np.ndarray, spacing: np.ndarray, 
     """``faces`` without the pieces broken from another component (:func:`broken_pieces`;
     their points are put back later), the face counts of those dropped (largest first),
     and the number of components left. ``label (len(faces),)``: each face's component."""
-    count = len(np.unique(label))
+    count = len(sorted_unique(label))
     if not len(faces) or count < 2:
         return faces, [], count
     piece = broken_pieces(faces, np.unique(label, return_inverse=True)[1], points, spacing)

@@ -55,6 +55,8 @@ from scanmesh.reconstruction.repair import longest_edges_squared
 from scanmesh.row_threads import query_workers, rows_worth_splitting, split_rows
 from scanmesh.tie_order import stable_argsort
 
+from ..distinct import sorted_unique
+
 # Gopi's normal filter. Horse / bunny / dragon vertices, Hausdorff % of the diagonal and
 # boundary edges, at 60 degrees: 0.87 / 1.46 / 4.79 and 0 / 26 / 275; at 90: 0.53 / 1.40 /
 # 4.79 and 0 / 26 / 114 (measured 2026-12-15; 70 left a 52-edge hole on the horse)
@@ -168,7 +170,7 @@ def tangent_delaunay(
         # parts): redo those rings, and their neighbours', with normals of the faces found
         better = _face_normals_at_vertices(points, faces, normals)
         gap = _gap_vertices(faces, edges, n)
-        rows = np.unique(nbr[gap, :_REFINE_NEIGHBOURS].reshape(-1))
+        rows = sorted_unique(nbr[gap, :_REFINE_NEIGHBOURS])
         rows = rows[(rows >= 0) & (rows < n)]
         again, redone = rings_of(rows, better, nbr[rows])
         rings = _splice(rings, rows, again)
@@ -200,7 +202,7 @@ class _WideNeighbours:
         """``(len(rows), kk) int64``: the ``kk <= k`` nearest of each of ``rows`` (the first
         ``kk`` of its ``k`` nearest: with a cKDTree, which of the points tied at the kk-th
         distance come first is scipy's choice)."""
-        missing = np.unique(rows[self.slot[rows] < 0])
+        missing = sorted_unique(rows[self.slot[rows] < 0])
         if len(missing):
             # a PointIndex splits by the work itself; scipy starts threads on every call
             workers = -1 if isinstance(self.tree, PointIndex) else query_workers(len(missing))

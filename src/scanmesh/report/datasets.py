@@ -18,6 +18,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ..distinct import sorted_unique
 from ..errors import ScanmeshError
 from ..geometry import Mesh, PointCloud
 
@@ -104,7 +105,7 @@ def _mesh_vertices(path: Path, max_points: int | None, mesh: Mesh | None = None,
     mesh = _read(path) if mesh is None else mesh
     if not isinstance(mesh, Mesh) or len(mesh.faces) == 0:
         raise ScanmeshError("expected a mesh with faces", path=str(path))
-    used = np.unique(mesh.faces)  # vertices in no face are not part of the surface
+    used = sorted_unique(mesh.faces)  # vertices in no face are not part of the surface
     cloud = PointCloud(mesh.vertices[used])
     small = subsample(cloud, max_points)
     notes = (f"the {len(used):,} vertices of {path.name} used by its faces (of {len(mesh.vertices):,}), without their faces or normals",)

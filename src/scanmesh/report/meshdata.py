@@ -17,6 +17,7 @@ from importlib import resources
 
 import numpy as np
 
+from ..distinct import sorted_unique
 from ..geometry import Mesh, PointCloud
 from ..io.atomic import atomic_output
 
@@ -49,7 +50,7 @@ def clusters(vertices: np.ndarray, faces: np.ndarray, max_faces: int) -> tuple[n
 
     # on a surface sampled every s, cells of h keep about n (s / h)^2 vertices, twice as many faces;
     # n and s of the distinct positions: an unwelded mesh (one vertex per face corner) repeats each vertex
-    used, _ = distinct_points(V[np.unique(F)])
+    used, _ = distinct_points(V[sorted_unique(F)])
     sample = used[:: max(1, len(used) // 5000)]
     spacing = float(np.median(cKDTree(used).query(sample, k=2)[0][:, 1])) if len(used) > 1 else 0.0
     cell = (spacing or float(np.ptp(used, axis=0).max()) or 1.0) * np.sqrt(2.0 * len(used) / max_faces)
@@ -94,7 +95,7 @@ def cluster_decimate(vertices: np.ndarray, faces: np.ndarray, max_faces: int) ->
 
 def _compact(F: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """``(used, faces)``: the vertices ``F`` uses, ascending, and ``F`` renumbered over them."""
-    used = np.unique(F)
+    used = sorted_unique(F)
     remap = np.full(int(used[-1]) + 1 if len(used) else 0, -1, dtype=np.int64)
     remap[used] = np.arange(len(used))
     return used, remap[F]

@@ -23,6 +23,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ..distinct import sorted_unique
 from ..errors import ScanmeshError
 from ..geometry import Mesh, PointCloud
 from ..progress import Progress
@@ -245,7 +246,7 @@ def scanmesh_reconstruction(loaded: Loaded, *, quiet: bool) -> Mesh:
 
 def used_vertices(mesh: Mesh) -> int:
     """How many vertices the faces of ``mesh`` use."""
-    return len(np.unique(mesh.faces)) if len(mesh.faces) else 0
+    return len(sorted_unique(mesh.faces)) if len(mesh.faces) else 0
 
 
 # ----------------------------------------------------------------- measuring

@@ -19,6 +19,7 @@ import time
 
 import numpy as np
 
+from ..distinct import sorted_unique
 from ..errors import DegenerateInputError
 from .finality import conflict_among, discs, near_conflicts, unfinished
 from .spill import RECORD, read_cells
@@ -219,7 +220,7 @@ class _Nearest:
             for row, hits in zip(rows, tree.query_ball_point(np.column_stack([X[rows], Y[rows]]), 0.0)):
                 hits = np.asarray(hits, np.int64) + offset
                 found.append(hits[(X[hits] == X[row]) & (Y[hits] == Y[row])])  # a distance can underflow to 0
-        return np.unique(np.concatenate(found))
+        return sorted_unique(np.concatenate(found))
 
     def ball(self, x: float, y: float, r: float) -> np.ndarray:
         """The points within ``r`` of ``(x, y)``."""
@@ -278,7 +279,7 @@ def _conflicts(X, Y, T, flag, PX, PY, keep, tree, k: int = 8) -> tuple[np.ndarra
             found.append(np.array([q]))
             hit[i] = True
     # all copies of a point, so the engine keeps the first (lowest id), as on all the points
-    return tree.copies(PX, PY, np.unique(np.concatenate(found))), tris[~hit]
+    return tree.copies(PX, PY, sorted_unique(np.concatenate(found))), tris[~hit]
 
 
 def triangulate_tile(tile: int, layout, table, hull: np.ndarray, spill: str, out_path: str, points: int) -> dict:
