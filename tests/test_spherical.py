@@ -154,6 +154,19 @@ def test_a_facade_is_cut_from_the_wall_seen_through_a_gap(organized):
     assert scanmesh.quality(mesh).nonmanifold_edges == 0
 
 
+@pytest.mark.parametrize("grid", [False, True], ids=["unorganized", "grid"])
+def test_nothing_is_hidden_in_a_tunnel_and_the_range_step_rule_cuts_next_to_nothing(grid):
+    """Seen from inside, the tunnel's floor and vault hide nothing: every range_step carve
+    there is a false one (the line scan lost 111 and 38 faces before the 5% step floor, 6
+    and 2 after; the 2 x 0.5-degree scan 70, then 56: creases seen at a grazing angle)."""
+    from scanmesh.synthetic import LineScanner, SphericalScanner, scan_scene, tunnel
+
+    for sensor in (LineScanner(2.25, 0.15), SphericalScanner(2.0, 0.5)):
+        cloud = scan_scene(tunnel(), sensor, noise=0.005, dropout=0.01, max_range=30.0, organized=grid, seed=0)
+        mesh = scanmesh.reconstruct(cloud, method="spherical", quiet=True)
+        assert mesh.metadata["carved"]["range_step"] <= 1e-3 * mesh.metadata["faces_before"], sensor
+
+
 @pytest.mark.parametrize("seed", range(3))
 def test_no_plane_is_cut_by_the_range_step_rule_at_any_angle(seed):
     """The ground seen from a tilted sensor, from straight below to grazing at 30 m, with
@@ -210,6 +223,31 @@ def test_the_faces_do_not_depend_on_the_order_of_the_points(noise):
     rows = [np.unique(np.sort(f, axis=1), axis=0) for f in (mesh.faces, shuffle[again.faces])]
     assert len(rows[0]) == len(mesh.faces) and np.array_equal(*rows)
     assert mesh.metadata["carved"] == again.metadata["carved"]
+
+
+def test_dropouts_on_the_seam_columns_are_bridged_too():
+    """Isolated cells missing from the first, the last and a middle column of a grid that
+    goes once around: each diamond is closed, so the boundary is the intact grid's."""
+    cloud = room_scan(az_step=2.0, el_step=2.0, noise=0.0, organized=True)
+    intact = scanmesh.reconstruct(cloud, method="spherical", quiet=True)
+    grid = cloud.grid.copy()
+    rows, width = grid.shape
+    for row, column in ((rows // 3, 0), (rows // 2, width - 1), (2 * rows // 3, width // 2)):
+        grid[row, column] = -1
+    holed = scanmesh.reconstruct(cloud.with_(grid=grid), method="spherical", quiet=True)
+    assert holed.metadata["wrapped"] and holed.metadata["bridged"] == 6
+    assert scanmesh.quality(holed).boundary_edges == scanmesh.quality(intact).boundary_edges
+
+
+def test_a_face_hanging_by_one_point_is_dropped_and_what_hung_on_it_stays():
+    """A fan of six faces about point 0; face A meets it at point 0 only; face B shares an
+    edge with A alone. A is dropped (a one-face fan beside a six-face one); B then meets
+    nothing and stays."""
+    from scanmesh.reconstruction.spherical import _hanging_faces
+
+    fan = [(0, k, k % 6 + 1) for k in range(1, 7)]
+    faces = np.array(fan + [(0, 7, 8), (7, 9, 8)])
+    assert _hanging_faces(faces, 10).tolist() == [False] * 6 + [True, False]
 
 
 def test_points_on_one_ray_keep_the_first_surface():

@@ -178,7 +178,7 @@ def _propagate_signs(normals, edges, labels):
 
 LINE_SPREAD = 0.05
 """A neighbourhood whose covariance's middle eigenvalue is below this share of its largest
-lies on a line: its spread across is under a fifth of its spread along."""
+lies on a line: its spread across (a standard deviation) is under 22% of its spread along."""
 
 WIDER = (4, 16)
 """Factors by which :func:`neighbourhood_normals` widens a neighbourhood that lies on a line."""

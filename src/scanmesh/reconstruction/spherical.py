@@ -15,7 +15,10 @@ the sphere of directions about the sensor:
   the hull are hidden likewise. Both are counted (``metadata["hidden"]``).
 - **Organized input** (a scanner's row/column grid: E57 ``rowIndex`` / ``columnIndex``)
   goes through its grid instead (``use_grid``), its columns joined across the seam when
-  they span the full turn (:func:`_wrapped_faces`).
+  they span the full turn (:func:`_wrapped_faces`), and each isolated missing cell (a
+  dropout) bridged by two faces over the diamond its neighbours leave open
+  (:func:`_dropout_faces`). Unorganized points are taken in Morton order on the sphere
+  (:func:`_sphere_order`): the result does not depend on their order.
 - **Lift and carve.** The faces join the points themselves; what the triangulation adds
   that is not surface is carved, as the planar range path does, with the rules stated on
   the sphere:
@@ -50,6 +53,9 @@ the sphere of directions about the sensor:
     any angle to the ray is carved by it (tested).
   - ``back_facing`` (grid connectivity only) — a grid face clockwise seen from the
     sensor: folded over by a depth jump.
+  - ``hanging`` — after the rules above, a fan of at most :data:`HANGING_FACES` faces that
+    meets the rest at one point only, beside a larger fan there, so that the result is a
+    manifold at its points as well as its edges.
 
 Vertices of the result are the scan's points, in order; faces are counter-clockwise
 seen from the sensor. ``metadata["unreferenced_vertices"]`` counts every point no face
@@ -78,13 +84,23 @@ rounding of the points' coordinates; scanners step by 1e-5 radians or more)."""
 MAX_VIEW_ANGLE_DEG = 85.0
 """Default ``max_view_angle_deg``. Occlusion edges are found by ``range_step``, which takes
 no angle, so the angle only has to stop what that rule cannot judge; at the planar path's 80
-degrees it also carved grazing ground and walls (synthetic street, tunnel and room scans:
-up to 198 points left in no face and 0.4% less coverage at 80; 0-25 points at 85, the same
-faces off the truth)."""
+degrees it also carved grazing ground and walls (the synthetic street's and tunnel's
+terrestrial scans: 10-199 points left in no face at 80, 0-9 at 85, and 0.4 points more
+coverage; the same faces off the truth)."""
 
 STEP_BEND = 0.5
-"""``range_step``'s allowance for the turning of a surface's slope of inverse range, in
-inverse range per radian of the angle the test spans (a plane's turns by at most 1)."""
+"""``range_step``'s allowance for curved surfaces: ``STEP_BEND * w * span``, a share of the
+inverse range ``w`` per radian of the angle ``span`` the test looks over (a plane's slopes
+are exact; a curved surface's turn)."""
+
+STEP_MIN_JUMP = 0.05
+"""``range_step`` judges only edges whose ends' ranges differ by more than this share of the
+nearer: a face across a smaller step lies within 2% of the range of the surfaces on both
+sides. Measured on the synthetic scenes: the edges it carved with both ends on one surface
+(a tunnel's floor and vault seen from inside, where nothing is hidden; a street's facades)
+stepped by 1.5-10.5%, those across an occlusion by 13-27% (10th to 90th percentile). The
+tunnel's line scan lost 113 faces to the rule before this floor, 6 after; its 2 x 0.5-degree
+scan 70, then 56 (0.05%: a crease seen at a grazing angle, where a side's fit reaches over it)."""
 
 DEPTH_NOISE_SIGMAS = 6.0
 """A face is a depth jump when its ranges spread more than a surface at ``max_view_angle_deg``
@@ -140,7 +156,8 @@ def reconstruct_spherical(
     units), ``hidden`` (points represented by another on
     their ray), ``at_sensor``, ``unreferenced_vertices``, ``median_steps`` (the median
     short and long sampling steps, radians), ``wrapped`` (grid columns joined across the
-    seam) and the two thresholds.
+    seam), ``bridged`` (faces added over grid dropouts, counted in ``faces_before``) and the
+    two thresholds.
     """
     from ..progress import Progress
 
@@ -157,7 +174,7 @@ def reconstruct_spherical(
     with np.errstate(invalid="ignore", divide="ignore"):
         directions = local / distance[:, None]
     grid = cloud.grid if use_grid and cloud.grid is not None else None
-    wrapped = False
+    wrapped, bridged = False, 0
     order = None
     if grid is None:
         # the kernels walk rings and faces: unorganized points taken in Morton order on the
@@ -169,7 +186,7 @@ def reconstruct_spherical(
         if grid is None:
             faces, hidden = _sphere_faces(directions, distance, seen)
         else:
-            faces, wrapped = _wrapped_faces(grid, directions)
+            faces, wrapped, bridged = _wrapped_faces(grid, directions)
             faces = faces[seen[faces].all(axis=1)]
             hidden = 0
     with Progress("360-degree scan: carving", quiet=quiet):
@@ -202,6 +219,7 @@ def reconstruct_spherical(
         "median_steps": [float(np.median(short[finite])), float(np.median(long_[finite]))] if finite.any() else [float("nan")] * 2,
         "range_noise": noise,
         "wrapped": wrapped,
+        "bridged": bridged,
         "max_edge_factor": max_edge_factor,
         "max_view_angle_deg": max_view_angle_deg,
     }
@@ -300,12 +318,14 @@ def _nearest_on_ray(faces: np.ndarray, directions: np.ndarray, distance: np.ndar
     return replace[faces]
 
 
-def _wrapped_faces(grid: np.ndarray, directions: np.ndarray) -> tuple[np.ndarray, bool]:
-    """The grid's faces, ``(m, 3)`` int64, with its dropouts bridged (:func:`_dropout_faces`),
-    joined across the seam when the columns go once around the sensor: the last column's directions lie within one and a half column steps
-    of the first's (then the last column is joined to the first), or within a quarter of a
-    step (the last column repeats the first, as scanners recording 0 and 360 degrees do:
-    the first takes its place, and its points stay unreferenced)."""
+def _wrapped_faces(grid: np.ndarray, directions: np.ndarray) -> tuple[np.ndarray, bool, int]:
+    """``(faces (m, 3) int64, wrapped, bridged)``: the grid's faces, with its dropouts
+    bridged (:func:`_dropout_faces`; ``bridged`` faces, the last ones), joined across the seam
+    (``wrapped``) when the columns go once around the sensor: the last column's directions
+    lie within one and a half column steps of the first's (then the last column is joined to
+    the first), or within a quarter of a step (the last column repeats the first, as
+    scanners recording 0 and 360 degrees do: the first takes its place, and its points stay
+    unreferenced)."""
     from ..organized import grid_triangles
 
     seam, step = _seam_gap(grid, directions)
@@ -315,7 +335,8 @@ def _wrapped_faces(grid: np.ndarray, directions: np.ndarray) -> tuple[np.ndarray
     faces = np.asarray(grid_triangles(grid), dtype=np.int64)
     # joined, the first column's dropouts have the last column to their left
     around = np.hstack([grid[:, -2:-1], grid]) if wrapped else grid
-    return np.concatenate([faces, _dropout_faces(around, directions)]), wrapped
+    bridges = _dropout_faces(around, directions)
+    return np.concatenate([faces, bridges]), wrapped, len(bridges)
 
 
 def _dropout_faces(grid: np.ndarray, directions: np.ndarray) -> np.ndarray:
@@ -402,7 +423,7 @@ def _carve(directions, distance, faces, n, max_edge_factor: float, max_view_angl
     kernels.carve(d, distance, faces, short, long_, axis, max_edge_factor, float(np.tan(np.radians(max_view_angle_deg))),
                   DEPTH_NOISE_SIGMAS * noise, long_edge, depth_jump)
     range_step = np.empty(len(faces), np.bool_)
-    kernels.range_steps(d, distance, faces, indptr, indices, ACROSS_COS, DEPTH_NOISE_SIGMAS * noise, STEP_BEND, range_step)
+    kernels.range_steps(d, distance, faces, indptr, indices, ACROSS_COS, DEPTH_NOISE_SIGMAS * noise, STEP_BEND, STEP_MIN_JUMP, range_step)
     return long_edge, depth_jump, range_step, short, long_, noise
 
 

@@ -177,8 +177,6 @@ def carve(d, r, faces, short, long_, axis, edge_factor, tan_angle, depth_noise, 
         depth_jump[f] = spread > tan_angle * near * longest + depth_noise
 
 
-
-
 @njit(cache=True)
 def side_slopes(d, w, indptr, indices, across_cos, slope, noise, reach):
     """For every CSR entry ``e`` (an edge from point ``a`` to ``b = indices[e]``): ``slope[e]``
@@ -256,7 +254,7 @@ def _entry(indptr, indices, a, b):
 
 
 @njit(cache=True)
-def range_steps(d, r, faces, indptr, indices, across_cos, sigma_w, bend, out):
+def range_steps(d, r, faces, indptr, indices, across_cos, allowance, bend, min_jump, out):
     """``out[f]`` when an edge of face ``f`` steps in inverse range (``w = 1 / r``) by more
     than the surfaces on either side of it explain.
 
@@ -267,10 +265,12 @@ def range_steps(d, r, faces, indptr, indices, across_cos, sigma_w, bend, out):
     and over a surface that bends one way. An edge outside that interval, and steeper than
     both sides, by more than the noise allows joins two surfaces, one hidden behind the
     other. (Steeper: where each side is itself a step, as on a surface one sampling line
-    wide, the edge is not judged.) The allowance: 6 standard deviations of the slopes'
-    noise, from ``sigma_w(w) = sigma_r w^2`` (``sigma_w`` is ``6 sigma_r``), plus ``bend``
-    times ``w`` times the angle spanned (curved surfaces). Edges with either end's side
-    undetermined are not judged. Each edge is judged once, from its lower end."""
+    wide, the edge is not judged.) The allowance: ``allowance`` (6 standard deviations of the
+    range noise, in range) times ``w^2`` (a range error ``e`` moves ``w`` by ``e w^2``) for the
+    slopes' noise, plus ``bend`` times ``w`` times the angle spanned (curved surfaces).
+    Edges whose ends' ranges differ by at most ``min_jump`` of the nearer, and edges with
+    either end's side undetermined, are not judged. Each edge is judged once, from its
+    lower end."""
     w = 1.0 / r
     n = d.shape[0]
     m = indices.shape[0]
@@ -280,13 +280,13 @@ def range_steps(d, r, faces, indptr, indices, across_cos, sigma_w, bend, out):
     for a in range(n):
         for ea in range(indptr[a], indptr[a + 1]):
             b = indices[ea]
-            if b < a or np.isnan(slope[ea]):
+            if b < a or np.isnan(slope[ea]) or _entry(indptr, indices, a, b) != ea:
                 continue
             eb = _entry(indptr, indices, b, a)
             if eb < 0 or np.isnan(slope[eb]):
                 continue
             c2 = (d[a, 0] - d[b, 0]) ** 2 + (d[a, 1] - d[b, 1]) ** 2 + (d[a, 2] - d[b, 2]) ** 2
-            if c2 == 0.0:
+            if c2 == 0.0 or abs(r[b] - r[a]) <= min_jump * min(r[a], r[b]):
                 continue
             # sin(theta) and (1 - cos(theta)) / sin(theta) from the chord
             sin = np.sqrt(c2 * (1.0 - 0.25 * c2))
@@ -294,7 +294,7 @@ def range_steps(d, r, faces, indptr, indices, across_cos, sigma_w, bend, out):
             g = (w[b] - w[a]) / sin
             ga, gb = slope[ea] - w[a] * turn, -slope[eb] + w[b] * turn
             top = max(w[a], w[b])
-            margin = sigma_w * top * top * (np.sqrt(2.0) / sin + max(noise[ea], noise[eb])) + bend * top * (reach[ea] + np.sqrt(c2) + reach[eb])
+            margin = allowance * top * top * (np.sqrt(2.0) / sin + max(noise[ea], noise[eb])) + bend * top * (reach[ea] + np.sqrt(c2) + reach[eb])
             if (g < min(ga, gb) - margin or g > max(ga, gb) + margin) and abs(g) > max(abs(ga), abs(gb)) + margin:
                 step[ea] = True
     for f in range(faces.shape[0]):
@@ -315,20 +315,26 @@ def hanging_fans(faces, n, largest_dropped, drop):
     the faces at a point joined through the edges at it that two of them share."""
     start, around = vertex_faces(faces, n, drop)
     width = int(np.max(start[1:] - start[:-1])) if n else 0
+    live = np.empty(width, np.int64)
     root = np.empty(width, np.int64)
     size = np.empty(width, np.int64)
     marked = 0
     for v in range(n):
-        lo, k = start[v], start[v + 1] - start[v]
+        # the faces at v, less those this pass has dropped already
+        k = 0
+        for e in range(start[v], start[v + 1]):
+            if not drop[around[e]]:
+                live[k] = around[e]
+                k += 1
         if k < 2:
             continue
         for i in range(k):
             root[i] = i
         # faces i, j at v join when they share a corner other than v (an edge at v)
         for i in range(k):
-            fi = around[lo + i]
+            fi = live[i]
             for j in range(i + 1, k):
-                fj = around[lo + j]
+                fj = live[j]
                 shared = False
                 for a in range(3):
                     x = faces[fi, a]
@@ -359,7 +365,7 @@ def hanging_fans(faces, n, largest_dropped, drop):
         if size[best] == k:
             continue
         for i in range(k):
-            if root[i] != best and size[root[i]] <= largest_dropped and not drop[around[lo + i]]:
-                drop[around[lo + i]] = True
+            if root[i] != best and size[root[i]] <= largest_dropped:
+                drop[live[i]] = True
                 marked += 1
     return marked
