@@ -24,8 +24,9 @@ from . import graph_kernels
 
 def sorted_unique(values) -> np.ndarray:
     """The distinct values of the integer array ``values`` (any shape), ascending, 1-D, as
-    ``np.unique(values)`` gives them. numpy 2.4's ``np.unique`` finds an integer array's values by hashing, which
-    measured 4-30x slower than sorting here (945k face indices: 250 ms against 8 ms)."""
+    ``np.unique(values)`` gives them. numpy 2.4's ``np.unique`` finds an integer array's
+    values by hashing, which measured 4-30x slower than sorting here (945k face indices:
+    250 ms against 8 ms)."""
     flat = np.sort(np.asarray(values), axis=None)
     if flat.size < 2:
         return flat

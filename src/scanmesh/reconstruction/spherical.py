@@ -66,7 +66,6 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..distinct import sorted_unique
 from ..errors import DegenerateInputError
 from ..geometry import Mesh, PointCloud, as_points, check_finite, index_dtype
 from .range_scan import carving_limits
@@ -152,10 +151,10 @@ def reconstruct_spherical(
     ``connectivity`` ("grid" or "sphere"), ``sensor`` (3 floats), ``faces_before``,
     ``faces_after``, ``carved`` (faces per reason, each counted once in the order
     back_facing, long_edge, depth_jump, range_step, then ``hanging``: fans of at most
-    :data:`HANGING_FACES` faces left joined to the rest at one point), ``range_noise`` (the estimate, in the points'
-    units), ``hidden`` (points represented by another on
-    their ray), ``at_sensor``, ``unreferenced_vertices``, ``median_steps`` (the median
-    short and long sampling steps, radians), ``wrapped`` (grid columns joined across the
+    :data:`HANGING_FACES` faces left joined to the rest at one point), ``range_noise`` (the
+    estimate, in the points' units), ``hidden`` (points represented by another on their ray),
+    ``at_sensor``, ``unreferenced_vertices``, ``median_steps`` (the median short and long
+    sampling steps, radians), ``wrapped`` (grid columns joined across the
     seam), ``bridged`` (faces added over grid dropouts, counted in ``faces_before``) and the
     two thresholds.
     """
@@ -231,9 +230,9 @@ HANGING_FACES = 3
 a larger fan there, is dropped (``carved["hanging"]``), so that the mesh is a manifold at
 its points too. Carving leaves such fans: at the 110 points where fans met in synthetic
 room, street and tunnel scans, the smaller fans held 1 face at 101, 2 at 7, 3 at 1; after
-the drop, 0-3 such points are left per scan. A random (non-scanner) sampling, whose
-long-edge carving is ragged, loses more: a 56k-point room 2,564 faces and 3% of its
-coverage."""
+the drop, none is left in the benchmark's scans (2 in a 2-degree room). A random
+(non-scanner) sampling, whose long-edge carving is ragged, loses more: a 56k-point room
+2,539 faces and 3% of its coverage."""
 
 
 def _hanging_faces(faces: np.ndarray, n: int) -> np.ndarray:
@@ -298,8 +297,9 @@ def _nearest_on_ray(faces: np.ndarray, directions: np.ndarray, distance: np.ndar
     the surface the ray met first."""
     from scipy.spatial import cKDTree
 
-    vertices = sorted_unique(faces)
-    spare = np.setdiff1d(np.flatnonzero(seen), vertices, assume_unique=True)
+    in_face = np.zeros(len(directions), bool)
+    in_face[faces.ravel()] = True
+    vertices, spare = np.flatnonzero(in_face), np.flatnonzero(seen & ~in_face)
     if not len(spare):
         return faces
     step = float(np.median(_angles(directions, faces[:, 0], faces[:, 1])))
