@@ -20,6 +20,7 @@ from dask.distributed import Client, LocalCluster
 import scanmesh
 from scanmesh.errors import InvalidDataError, ScanmeshError
 from scanmesh.tiled_tin import read_index, read_tile, tin
+from scanmesh.tiled_tin.cluster import WORKER_MALLOC, open_client
 from scanmesh.tiled_tin.tile_files import INDEX_NAME
 
 
@@ -126,6 +127,17 @@ def test_output_bytes_do_not_depend_on_the_workers(tmp_path):
         digests.append(digest(tmp_path / f"w{workers}"))
     assert digests[0] == digests[1]
     assert (tmp_path / "w1.ply").read_bytes() == (tmp_path / "w3.ply").read_bytes()
+
+
+def _malloc_environ() -> dict:
+    return {k: os.environ.get(k) for k in WORKER_MALLOC}
+
+
+def test_the_local_cluster_workers_get_their_malloc_settings():
+    """Dask's own 64 KiB trim threshold made every tile array a fresh mapping (1.4x slower)."""
+    with open_client(workers=1) as c:
+        seen = list(c.run(_malloc_environ).values())
+    assert seen == [{k: str(v) for k, v in WORKER_MALLOC.items()}]
 
 
 def test_merge_streams_every_point_and_triangle_into_one_ply(tmp_path, client):

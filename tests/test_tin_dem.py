@@ -16,7 +16,7 @@ from scanmesh import delaunay  # noqa: E402
 from scanmesh.errors import FormatError, MissingDependencyError, ScanmeshError  # noqa: E402
 from scanmesh.predicates import orient2d  # noqa: E402
 from scanmesh.tiled_tin.dem import KILL, NODATA, write_dem  # noqa: E402
-from scanmesh.tiled_tin.tile_files import tile_name, write_index, write_tile  # noqa: E402
+from scanmesh.tiled_tin.tile_files import tile_name, vertex_rows, write_index, write_tile  # noqa: E402
 
 UTM = np.array([500000.0, 5000000.0])
 
@@ -37,7 +37,11 @@ def make_tin(folder, xyz, n_tiles=1, *, crs=None, seed=0, scramble=False, spacin
         if scramble:
             t = np.array([np.roll(f, r) for f, r in zip(t, rng.integers(0, 3, len(t)))]).reshape(-1, 3)[::-1]
         ids = np.unique(t)
-        write_tile(folder / tile_name(k), ids, xyz[ids], np.searchsorted(ids, t), len(xyz))
+        rows = vertex_rows(len(ids), len(xyz))
+        rows["x"], rows["y"], rows["z"], rows["id"] = *xyz[ids].T, ids
+        packed = np.empty(len(t), [("n", "u1"), ("v", "<u4", (3,))])
+        packed["n"], packed["v"] = 3, np.searchsorted(ids, t)
+        write_tile(folder / tile_name(k), rows, packed.view(np.uint8))
         edges = np.concatenate([np.hypot(*(xy[t[:, i]] - xy[t[:, j]]).T) for i, j in ((0, 1), (1, 2), (2, 0))])
         v = xyz[ids]
         tiles.append({"file": tile_name(k), "region": None, "vertices": len(ids), "triangles": len(t),

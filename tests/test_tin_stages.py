@@ -21,7 +21,6 @@ from scanmesh.geometry import PointCloud
 from scanmesh.tiled_tin import merge, run, spill, tin
 from scanmesh.tiled_tin.layout import build_layout
 from scanmesh.tiled_tin.sources import open_sources
-from scanmesh.tiled_tin.tile_files import read_index
 
 
 @pytest.fixture(scope="module")
@@ -110,21 +109,18 @@ def test_output_bytes_do_not_depend_on_the_range_size(tmp_path, table, client, m
 
 
 def test_the_merged_ply_is_the_same_without_copy_file_range(tmp_path, client, monkeypatch):
-    """Copy the vertices through small buffers, as where ``copy_file_range`` is missing or refused."""
+    """Copy the points and faces through small buffers, as where ``copy_file_range`` is missing or refused."""
     P = survey(20_000, 3)
-    out = tmp_path / "out"
-    vertices = tmp_path / "vertices.bin"
-    P.tofile(vertices)
-    tin(P, out, tile=2_000, client=client, merge=tmp_path / "ref.ply")
+    tin(P, tmp_path / "a", tile=2_000, client=client, merge=tmp_path / "ref.ply")
     monkeypatch.setattr(merge, "_BLOCK", 1 << 12)
 
     def refuse(*args):
         raise OSError(18, "Invalid cross-device link")
 
     monkeypatch.setattr(os, "copy_file_range", refuse, raising=False)
-    merge.merge_tiles(str(out), read_index(out), str(vertices), str(tmp_path / "again.ply"))
+    tin(P, tmp_path / "b", tile=2_000, client=client, merge=tmp_path / "again.ply")
     assert (tmp_path / "again.ply").read_bytes() == (tmp_path / "ref.ply").read_bytes()
-    assert sorted(p.name for p in tmp_path.iterdir()) == ["again.ply", "out", "ref.ply", "vertices.bin"]
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["a", "again.ply", "b", "ref.ply"]
 
 
 def test_cells_of_is_the_tree_descent_for_points_in_any_order_and_on_the_splits():

@@ -12,6 +12,13 @@ from ..errors import MissingDependencyError, ScanmeshError
 
 HINT = "pip install scanmesh[tin]"
 
+# glibc's malloc in the LocalCluster's workers, bytes. Dask sets MALLOC_TRIM_THRESHOLD_ to
+# 64 KiB, which also pins the mmap threshold at 128 KiB: every array of a tile (megabytes)
+# is then a fresh mapping, faulted in page by page. With blocks up to 16 MiB served from
+# the heap, the 32 tiles of 1e7 survey points took 2.08 M page faults and 21.4 s in one
+# process, against 0.05 M and 15.8 s, for 297 against 317 MB peak.
+WORKER_MALLOC = {"MALLOC_MMAP_THRESHOLD_": 16 << 20, "MALLOC_TRIM_THRESHOLD_": 64 << 20}
+
 
 def distributed():
     """The ``dask.distributed`` module, or MissingDependencyError naming the extra."""
@@ -43,9 +50,12 @@ def open_client(client=None, *, scheduler: str | None = None, workers: int | Non
     n = workers or os.cpu_count() or 1
     if n < 1:
         raise ScanmeshError(f"--workers must be at least 1, got {n}")
-    cluster = dd.LocalCluster(
-        n_workers=n, threads_per_worker=1, memory_limit=memory_limit, processes=True, dashboard_address=":0", silence_logs=logging.CRITICAL
-    )
+    import dask
+
+    with dask.config.set({f"distributed.nanny.pre-spawn-environ.{k}": v for k, v in WORKER_MALLOC.items()}):
+        cluster = dd.LocalCluster(
+            n_workers=n, threads_per_worker=1, memory_limit=memory_limit, processes=True, dashboard_address=":0", silence_logs=logging.CRITICAL
+        )
     with cluster, dd.Client(cluster) as made:
         yield made
 

@@ -4,25 +4,30 @@ from __future__ import annotations
 
 import os
 
-import numpy as np
-
 from ..errors import ScanmeshError
 from ..io.atomic import atomic_output
-from .tile_files import read_tile
+from .tile_files import FACE_BYTES
 
 _BLOCK = 1 << 26  # bytes copied at a time
 
 
-def merge_tiles(folder: str, index: dict, vertices: str, out_path: str) -> None:
+def check_mergeable(points: int, out_path) -> None:
+    """ScanmeshError when a merged PLY cannot index ``points`` vertices (its ids are uint)."""
+    if points >= 2**32:
+        raise ScanmeshError(f"a merged PLY indexes at most 2^32 - 1 vertices; this survey has {points}", path=out_path, hint="use the tiles")
+
+
+def merge_tiles(index: dict, vertices: str, pieces: list[str], out_path: str) -> None:
     """Write ``out_path``: every input point as a vertex (``double x y z``, input order, the
     input's own coordinates, duplicates included), then the tiles' triangles as
     ``list uchar uint`` rows of global ids, tile after tile. ``vertices`` is the flat float64
-    file of the input points the run wrote."""
+    file of the input points the run wrote; ``pieces`` the files of the tiles' face records
+    in global ids, one per tile of the index, in its order. Both are copied, not decoded."""
     n, m = int(index["points"]), int(index["triangles"])
-    if n >= 2**32:
-        raise ScanmeshError(f"a merged PLY indexes at most 2^32 - 1 vertices; this survey has {n}", path=out_path, hint="use the tiles")
-    if os.path.getsize(vertices) != 24 * n:
-        raise ScanmeshError(f"the run's vertex file holds {os.path.getsize(vertices)} bytes, not {24 * n}", path=vertices)
+    check_mergeable(n, out_path)
+    _check_size(vertices, 24 * n)
+    for piece, entry in zip(pieces, index["tiles"], strict=True):
+        _check_size(piece, FACE_BYTES * entry["triangles"])
     header = (
         "ply\nformat binary_little_endian 1.0\ncomment scanmesh tin\n"
         f"element vertex {n}\nproperty double x\nproperty double y\nproperty double z\n"
@@ -31,14 +36,15 @@ def merge_tiles(folder: str, index: dict, vertices: str, out_path: str) -> None:
     with atomic_output(out_path) as handle:
         handle.write(header)
         handle.flush()
-        copy_bytes(vertices, handle.fileno(), 24 * n, len(header))
-        handle.seek(len(header) + 24 * n)
-        for entry in index["tiles"]:
-            ids, _, faces = read_tile(os.path.join(folder, entry["file"]))
-            packed = np.empty(len(faces), [("n", "u1"), ("v", "<u4", (3,))])
-            packed["n"] = 3
-            packed["v"] = ids[faces]
-            handle.write(packed)
+        at = len(header)
+        for name, size in [(vertices, 24 * n), *((p, FACE_BYTES * e["triangles"]) for p, e in zip(pieces, index["tiles"]))]:
+            copy_bytes(name, handle.fileno(), size, at)
+            at += size
+
+
+def _check_size(path: str, size: int) -> None:
+    if os.path.getsize(path) != size:
+        raise ScanmeshError(f"the run's file holds {os.path.getsize(path)} bytes, not {size}", path=path)
 
 
 def copy_bytes(src: str, fd: int, size: int, at: int) -> None:

@@ -9,8 +9,10 @@ writes the same bytes):
 2. *layout* — the client splits the survey's box by the sample into tiles and cells;
 3. *spill* — every range (the kept points, else read again) is bucketed by cell into the
    spill store;
-4. *triangulate* — one task per tile writes its tile file;
-5. the index, written last; then ``--merge`` and ``--dem`` read the tiles.
+4. *triangulate* — one task per tile writes its tile file (and, for ``--merge``, its faces
+   in global ids into the spill store);
+5. the index, written last; then ``--merge`` copies the points and those faces into one
+   PLY, and ``--dem`` reads the tiles.
 
 The spill store lives in ``OUT/.spill`` and is removed at the end. On a remote scheduler,
 ``OUT`` must be on a file system every worker sees.
@@ -145,6 +147,10 @@ def tin(
     tile = default_tile(n) if tile is None else int(tile)
     if tile < 1:
         raise ScanmeshError(f"--tile must be at least 1 point, got {tile}")
+    if merge is not None:
+        from .merge import check_mergeable
+
+        check_mergeable(n, os.fspath(merge))
     _prepare_folder(out)
     spill = os.path.join(out, ".spill")
     shutil.rmtree(spill, ignore_errors=True)
@@ -180,7 +186,10 @@ def tin(
             todo = [k for k in range(layout.tiles) if counts_per_tile[k] > 0]
             names = [os.path.join(out, tile_name(k)) for k in todo]
             written = names
-            futures = [cl.submit(triangulate_tile, k, layout_f, table, hull_f, spill, path, n, pure=False) for k, path in zip(todo, names)]
+            pieces = [os.path.join(spill, f"faces_{k:05d}.bin") if merge is not None else None for k in todo]
+            futures = [
+                cl.submit(triangulate_tile, k, layout_f, table, hull_f, spill, path, n, piece, pure=False) for k, path, piece in zip(todo, names, pieces)
+            ]
             entries = _gather(cl, futures, "triangulating", quiet)
             t = lap("triangulate", t)
             _remove_strays(out)
@@ -192,7 +201,7 @@ def tin(
                 from .merge import merge_tiles
 
                 with Progress("merging", quiet=quiet):
-                    merge_tiles(out, index, vertices, os.fspath(merge))
+                    merge_tiles(index, vertices, pieces, os.fspath(merge))
                 t = lap("merge", t)
             if dem is not None:
                 from .dem import write_dem

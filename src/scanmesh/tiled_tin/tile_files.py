@@ -32,6 +32,7 @@ from ..io.atomic import atomic_output
 FORMAT = "scanmesh-tin"
 VERSION = 1
 INDEX_NAME = "index.json"
+FACE_BYTES = 13  # one face record: a uchar count and three uint
 
 
 def tile_name(k: int) -> str:
@@ -43,29 +44,25 @@ def id_dtype(points: int) -> np.dtype:
     return np.dtype("<u4") if points < 2**32 else np.dtype("<f8")
 
 
-def tile_bytes(ids: np.ndarray, xyz: np.ndarray, faces: np.ndarray, points: int) -> bytes:
-    """The whole tile file: ``ids (V,)`` global ids (sorted), ``xyz (V, 3) float64``,
-    ``faces (F, 3)`` rows of ``ids``; ``points`` is the data set's size (sets the id type)."""
-    idt = id_dtype(points)
+def vertex_rows(count: int, points: int) -> np.ndarray:
+    """An empty ``(count,)`` array of a tile file's vertex records (``x, y, z, id``), for a data set of ``points`` input points."""
+    return np.empty(count, [("x", "<f8"), ("y", "<f8"), ("z", "<f8"), ("id", id_dtype(points))])
+
+
+def write_tile(path, rows: np.ndarray, faces: np.ndarray) -> None:
+    """Write one tile file atomically: the vertex records ``rows`` (:func:`vertex_rows`,
+    increasing ``id``) and the packed face records ``faces (13 F,) uint8`` (``list uchar
+    uint`` rows of ``rows``)."""
     header = (
         "ply\nformat binary_little_endian 1.0\ncomment scanmesh tin tile\n"
-        f"element vertex {len(ids)}\nproperty double x\nproperty double y\nproperty double z\n"
-        f"property {'uint' if idt.kind == 'u' else 'double'} id\n"
-        f"element face {len(faces)}\nproperty list uchar uint vertex_indices\nend_header\n"
+        f"element vertex {len(rows)}\nproperty double x\nproperty double y\nproperty double z\n"
+        f"property {'uint' if rows.dtype['id'].kind == 'u' else 'double'} id\n"
+        f"element face {len(faces) // FACE_BYTES}\nproperty list uchar uint vertex_indices\nend_header\n"
     ).encode("ascii")
-    rows = np.empty(len(ids), [("x", "<f8"), ("y", "<f8"), ("z", "<f8"), ("id", idt)])
-    rows["x"], rows["y"], rows["z"] = xyz[:, 0], xyz[:, 1], xyz[:, 2]
-    rows["id"] = ids
-    packed = np.empty(len(faces), [("n", "u1"), ("v", "<u4", (3,))])
-    packed["n"] = 3
-    packed["v"] = faces
-    return header + rows.tobytes() + packed.tobytes()
-
-
-def write_tile(path, ids, xyz, faces, points: int) -> None:
-    """Write one tile file atomically (see :func:`tile_bytes`)."""
     with atomic_output(path) as handle:
-        handle.write(tile_bytes(ids, xyz, faces, points))
+        handle.write(header)
+        handle.write(rows.data)
+        handle.write(faces.data)
 
 
 def read_tile(path) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -83,11 +80,11 @@ def read_tile(path) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     v, f = counts.get("vertex", 0), counts.get("face", 0)
     row = np.dtype([("x", "<f8"), ("y", "<f8"), ("z", "<f8"), ("id", idt)])
     data = np.fromfile(path, np.uint8, offset=start)
-    if data.size != v * row.itemsize + f * 13:
-        raise FormatError(f"tile holds {data.size} bytes after its header, {v} vertices and {f} faces need {v * row.itemsize + f * 13}", path=path)
+    if data.size != v * row.itemsize + f * FACE_BYTES:
+        raise FormatError(f"tile holds {data.size} bytes after its header, {v} vertices and {f} faces need {v * row.itemsize + f * FACE_BYTES}", path=path)
     rows = data[: v * row.itemsize].view(row)
     xyz = np.column_stack([rows["x"], rows["y"], rows["z"]])
-    faces = data[v * row.itemsize :].reshape(f, 13)[:, 1:].copy().view("<u4").astype(np.int64)
+    faces = data[v * row.itemsize :].reshape(f, FACE_BYTES)[:, 1:].copy().view("<u4").astype(np.int64)
     return rows["id"].astype(np.int64), xyz, faces
 
 

@@ -1,4 +1,4 @@
-"""Numba kernels of a tile's output: which triangles it owns, each starting at its lowest vertex, their edge lengths."""
+"""Numba kernels of a tile's output: which triangles it owns, their face records (each starting at its lowest vertex), their edge lengths."""
 
 from __future__ import annotations
 
@@ -28,21 +28,6 @@ def owned(T, ids, own):
 
 
 @njit(cache=True)
-def rotated(F):
-    """The triangles ``F (f, 3)`` each rotated to start at its lowest vertex, orientation kept: (f, 3) int64."""
-    f = F.shape[0]
-    out = np.empty((f, 3), np.int64)
-    for t in range(f):
-        a, b, c = F[t, 0], F[t, 1], F[t, 2]
-        if b < a and b < c:
-            a, b, c = b, c, a
-        elif c < a and c < b:
-            a, b, c = c, a, b
-        out[t, 0], out[t, 1], out[t, 2] = a, b, c
-    return out
-
-
-@njit(cache=True)
 def touching(T, flag):
     """(m,) bool: the rows of ``T (m, 3)`` with a vertex where ``flag (n,) bool`` is set."""
     m = T.shape[0]
@@ -52,17 +37,36 @@ def touching(T, flag):
     return out
 
 
+@njit(cache=True, inline="always")
+def _put_face(out, at, a, b, c):
+    """One ``list uchar uint`` face record (13 bytes, little-endian) at byte ``at`` of ``out``."""
+    out[at] = 3
+    for j, v in enumerate((a, b, c)):
+        for k in range(4):
+            out[at + 1 + 4 * j + k] = (v >> (8 * k)) & 0xFF
+
+
 @njit(cache=True)
-def squared_edge_lengths(xyz, faces):
-    """(3f,) float64 squared horizontal lengths of the edges of ``faces (f, 3)`` over ``xyz (v, 3)`` (shared edges twice)."""
-    f = faces.shape[0]
-    out = np.empty(3 * f)
+def pack_faces(F, rank, ids, X, Y, local, merged, squared):
+    """Pack the triangles ``F (f, 3)`` (local rows with global ``ids``) as face records, each
+    rotated to start at its lowest-id vertex, orientation kept: into ``local (13 f,) uint8``
+    as ``rank`` (the row of each vertex in the tile file), and into ``merged`` (the same size,
+    or empty to skip) as global ids. ``squared (3 f,)`` gets the squared horizontal lengths
+    (metres², over ``X, Y``) of each triangle's edges (shared edges twice)."""
+    f = F.shape[0]
+    both = merged.shape[0] > 0
     for t in range(f):
-        for j in range(3):
-            a, b = faces[t, j], faces[t, (j + 1) % 3]
-            dx, dy = xyz[a, 0] - xyz[b, 0], xyz[a, 1] - xyz[b, 1]
-            out[3 * t + j] = dx * dx + dy * dy
-    return out
+        a, b, c = F[t, 0], F[t, 1], F[t, 2]
+        if ids[b] < ids[a] and ids[b] < ids[c]:
+            a, b, c = b, c, a
+        elif ids[c] < ids[a] and ids[c] < ids[b]:
+            a, b, c = c, a, b
+        _put_face(local, 13 * t, rank[a], rank[b], rank[c])
+        if both:
+            _put_face(merged, 13 * t, ids[a], ids[b], ids[c])
+        for j, (p, q) in enumerate(((a, b), (b, c), (c, a))):
+            dx, dy = X[p] - X[q], Y[p] - Y[q]
+            squared[3 * t + j] = dx * dx + dy * dy
 
 
 @njit(cache=True)

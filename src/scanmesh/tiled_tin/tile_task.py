@@ -21,10 +21,11 @@ import numpy as np
 
 from ..distinct import sorted_unique
 from ..errors import DegenerateInputError
+from ..io.atomic import atomic_path
 from .finality import conflict_among, discs, near_conflicts, unfinished
 from .spill import RECORD, read_cells
-from .tile_files import write_tile
-from .tile_kernels import in_boxes, owned, rotated, squared_edge_lengths, touching
+from .tile_files import FACE_BYTES, vertex_rows, write_tile
+from .tile_kernels import in_boxes, owned, pack_faces, touching
 
 HALO_SPACINGS = 4.0
 _EMPTY = np.array([np.inf, np.inf, -np.inf, -np.inf])
@@ -282,10 +283,11 @@ def _conflicts(X, Y, T, flag, PX, PY, keep, tree, k: int = 8) -> tuple[np.ndarra
     return tree.copies(PX, PY, sorted_unique(np.concatenate(found))), tris[~hit]
 
 
-def triangulate_tile(tile: int, layout, table, hull: np.ndarray, spill: str, out_path: str, points: int) -> dict:
+def triangulate_tile(tile: int, layout, table, hull: np.ndarray, spill: str, out_path: str, points: int, merged_path: str | None = None) -> dict:
     """Triangulate ``tile`` of ``layout`` from the spill store and write its tile file to
-    ``out_path``; ``hull`` holds the records of the survey's convex hull, added to every
-    tile's points so that its local hull is the survey's; ``points`` is the survey's size.
+    ``out_path`` (and its faces in global ids to ``merged_path``, when given); ``hull`` holds
+    the records of the survey's convex hull, added to every tile's points so that its local
+    hull is the survey's; ``points`` is the survey's size.
     Returns the tile's entry for the index (plus ``rounds``, ``loaded`` and ``seconds``)."""
     from ..delaunay2d import delaunay
 
@@ -325,7 +327,7 @@ def triangulate_tile(tile: int, layout, table, hull: np.ndarray, spill: str, out
         pts, _ = loaded.all()
         T = tri.triangles
         faces.append(rows[T[owned(T, pts["id"][rows], rows < own) & touching(T, flag)]])
-    entry = _write(np.concatenate(faces), pts, out_path, points)
+    entry = _write(np.concatenate(faces), pts, out_path, points, merged_path)
     return {
         "tile": tile,
         "region": [float(v) for v in rect],
@@ -338,8 +340,9 @@ def triangulate_tile(tile: int, layout, table, hull: np.ndarray, spill: str, out
     }
 
 
-def _write(F: np.ndarray, pts: np.ndarray, out_path: str, points: int) -> dict:
-    """Write the tile file of the triangles ``F (f, 3)`` (rows of ``pts``)."""
+def _write(F: np.ndarray, pts: np.ndarray, out_path: str, points: int, merged_path: str | None) -> dict:
+    """Write the tile file of the triangles ``F (f, 3)`` (rows of ``pts``), and their face
+    records in global ids to ``merged_path`` when given (the tile's part of ``--merge``)."""
     ids = pts["id"]
     flag = np.zeros(len(pts), np.bool_)
     flag[F.reshape(-1)] = True
@@ -347,14 +350,21 @@ def _write(F: np.ndarray, pts: np.ndarray, out_path: str, points: int) -> dict:
     used = used[np.argsort(ids[used])]  # distinct ids: the rows of a duplicate id were merged, only one is used
     rank = np.empty(len(pts), np.int64)
     rank[used] = np.arange(len(used))
-    faces = rotated(rank[F])
-    xyz = np.column_stack([pts["x"][used], pts["y"][used], pts["z"][used]])
-    write_tile(out_path, ids[used], xyz, faces, points)
-    if len(faces):
-        squared = squared_edge_lengths(xyz, faces)
+    local = np.empty(FACE_BYTES * len(F), np.uint8)
+    merged = np.empty(len(local) if merged_path is not None else 0, np.uint8)
+    squared = np.empty(3 * len(F))
+    pack_faces(F, rank, ids, pts["x"], pts["y"], local, merged, squared)
+    rows = vertex_rows(len(used), points)
+    for key in ("x", "y", "z", "id"):
+        rows[key] = pts[key][used]
+    if merged_path is not None:
+        with atomic_path(merged_path) as tmp:  # in the spill store: not synced (see :mod:`.spill`)
+            merged.tofile(tmp)
+    write_tile(out_path, rows, local)
+    if len(F):
         middle = len(squared) // 2
         spacing = float(np.sqrt(np.partition(squared, middle)[middle]))
-        bounds = [float(xyz[:, 0].min()), float(xyz[:, 1].min()), float(xyz[:, 0].max()), float(xyz[:, 1].max())]
+        bounds = [float(rows["x"].min()), float(rows["y"].min()), float(rows["x"].max()), float(rows["y"].max())]
     else:
         spacing, bounds = 0.0, [0.0, 0.0, 0.0, 0.0]
-    return {"bounds": bounds, "vertices": len(used), "triangles": len(faces), "spacing": spacing}
+    return {"bounds": bounds, "vertices": len(used), "triangles": len(F), "spacing": spacing}
