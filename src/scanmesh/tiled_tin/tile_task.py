@@ -163,6 +163,7 @@ def _redo(layout, table, loaded, redo, need, own, hull_rows, hull, H, margin):
     tree = _Nearest()
     rounds = 0
     reach = margin
+    rows = np.zeros(0, np.int64)
     while True:
         grew, reach = _load_near(loaded, need, H, reach)
         if grew or tree.size == 0:
@@ -170,12 +171,13 @@ def _redo(layout, table, loaded, redo, need, own, hull_rows, hull, H, margin):
             keep = np.concatenate([keep, np.zeros(len(pts) - len(keep), np.bool_)])
             PX, PY = pts["x"].copy(), pts["y"].copy()
             tree.extend(PX, PY)
-        rows = np.flatnonzero(keep)
         rounds += 1
-        X, Y = PX[rows], PY[rows]
-        tri = delaunay(np.column_stack([X, Y]))
-        flag = np.zeros(len(rows), np.bool_)
-        flag[np.searchsorted(rows, redo_rows)] = True  # each redo point is in its cell's box
+        if np.count_nonzero(keep) != len(rows):  # a round that only loaded keeps its triangulation
+            rows = np.flatnonzero(keep)
+            X, Y = PX[rows], PY[rows]
+            tri = delaunay(np.column_stack([X, Y]))
+            flag = np.zeros(len(rows), np.bool_)
+            flag[np.searchsorted(rows, redo_rows)] = True  # each redo point is in its cell's box
         found, clean = _conflicts(X, Y, tri.triangles, flag, PX, PY, keep, tree)
         bad, need, _ = _finality(layout, table, pts[rows], tri.triangles[clean], tri.hull, flag, H, loaded.known)
         keep[found] = True
