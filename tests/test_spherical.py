@@ -10,6 +10,7 @@ import pytest
 
 import scanmesh
 from scanmesh.errors import DegenerateInputError
+from scanmesh.mesh_topology import boundary_loops
 from scanmesh.reconstruction.spherical import surrounds_sensor
 from tests.conftest import SHARED_DATA
 
@@ -61,8 +62,6 @@ def distance_to_room(points):
 def seam_boundary_edges(mesh) -> int:
     """Boundary edges crossing the azimuth seam (+-180 degrees about the sensor), beyond the
     one crossing of each loop that goes round the sensor (the blind cone's, the zenith's)."""
-    from scanmesh.mesh_topology import boundary_loops
-
     az = np.degrees(np.arctan2(*(mesh.vertices - SENSOR)[:, [1, 0]].T))
     crossing = 0
     for loop in boundary_loops(mesh.faces):
@@ -167,6 +166,39 @@ def test_nothing_is_hidden_in_a_tunnel_and_the_range_step_rule_cuts_next_to_noth
         assert mesh.metadata["carved"]["range_step"] <= 1e-3 * mesh.metadata["faces_before"], sensor
 
 
+def _off_the_room(points):
+    """Exact distance to the room's walls or the crate's faces, for points inside the room or out."""
+    return distance_to_room(points) + np.linalg.norm(points - np.clip(points, *ROOM), axis=1)
+
+
+def _on_faces(mesh):
+    """Four points on each face (its centroid and three nearer its corners)."""
+    w = np.array([[1, 1, 1], [3, 1, 1], [1, 3, 1], [1, 1, 3]]) / np.array([[3], [5], [5], [5]])
+    return np.einsum("kj,fjd->fkd", w, mesh.vertices[mesh.faces]).reshape(-1, 3)
+
+
+@pytest.mark.parametrize("organized", [False, True], ids=["unorganized", "grid"])
+def test_faces_across_a_crease_are_split_at_its_corner(organized):
+    """Lines 3 degrees apart, points 0.3 degrees apart along them: a face between the last
+    line on one wall and the first on the next cuts the corner of the room (or the crate)
+    by up to half its width. The corner of the planes on the edge's two sides is added and
+    the faces are split there."""
+    cloud = room_scan(az_step=3.0, el_step=0.3, noise=0.002, organized=organized)
+    plain = scanmesh.reconstruct(cloud, method="spherical", quiet=True, creases=False)
+    split = scanmesh.reconstruct(cloud, method="spherical", quiet=True)
+    n = len(cloud.points)
+    corners = split.vertices[n:]
+    assert split.metadata["creases"] == len(corners) > 1000 and plain.metadata["creases"] == 0
+    assert np.array_equal(split.vertices[:n], cloud.points)
+    off = _off_the_room(corners)  # the range noise is 2 mm; measured: median 2.1 mm, 95% 10.4 mm
+    assert np.median(off) < 0.003 and np.percentile(off, 95) < 0.0125
+    far = [np.mean(_off_the_room(_on_faces(m)) > 0.01) for m in (plain, split)]
+    assert far[1] < 0.15 * far[0], far
+    q = scanmesh.quality(split)
+    assert q.nonmanifold_edges == q.nonmanifold_vertices == 0
+    assert len(boundary_loops(split.faces)) == len(boundary_loops(plain.faces))  # a split rim edge is two
+
+
 @pytest.mark.parametrize("seed", range(3))
 def test_no_plane_is_cut_by_the_range_step_rule_at_any_angle(seed):
     """The ground seen from a tilted sensor, from straight below to grazing at 30 m, with
@@ -187,6 +219,7 @@ def test_no_plane_is_cut_by_the_range_step_rule_at_any_angle(seed):
             cloud = scan_scene(ground, sensor, pose, noise=0.005, dropout=0.01, max_range=30.0, organized=organized, seed=seed)
             mesh = scanmesh.reconstruct(cloud, method="spherical", quiet=True)
             assert mesh.metadata["carved"]["range_step"] == 0, (sensor, organized)
+            assert mesh.metadata["creases"] <= 5e-4 * len(mesh.faces), (sensor, organized)
 
 
 def test_grid_dropouts_are_bridged():
@@ -220,8 +253,11 @@ def test_the_faces_do_not_depend_on_the_order_of_the_points(noise):
     shuffle = np.random.default_rng(1).permutation(len(cloud.points))
     mesh = scanmesh.reconstruct(cloud, method="spherical", quiet=True)
     again = scanmesh.reconstruct(cloud.with_(points=cloud.points[shuffle]), method="spherical", quiet=True)
-    rows = [np.unique(np.sort(f, axis=1), axis=0) for f in (mesh.faces, shuffle[again.faces])]
-    assert len(rows[0]) == len(mesh.faces) and np.array_equal(*rows)
+    n = len(cloud.points)
+    assert np.array_equal(mesh.vertices[:n], cloud.points) and np.array_equal(again.vertices[:n], cloud.points[shuffle])
+    assert mesh.metadata["creases"] == again.metadata["creases"] > 0
+    rows = [{tuple(sorted(map(tuple, m.vertices[f]))) for f in m.faces} for m in (mesh, again)]
+    assert len(rows[0]) == len(mesh.faces) and rows[0] == rows[1]
     assert mesh.metadata["carved"] == again.metadata["carved"]
 
 
@@ -256,9 +292,10 @@ def test_points_on_one_ray_keep_the_first_surface():
     doubled = cloud.with_(points=np.concatenate([cloud.points, behind]))
     mesh = scanmesh.reconstruct(doubled, method="spherical", quiet=True)
     assert mesh.metadata["hidden"] == 5
-    used = np.zeros(len(doubled.points), bool)
+    used = np.zeros(len(mesh.vertices), bool)
     used[mesh.faces.ravel()] = True
-    assert not used[-5:].any() and used[:5].all()
+    n = len(doubled.points)
+    assert not used[n - 5 : n].any() and used[:5].all()
 
 
 def test_auto_leaves_other_clouds_to_their_paths():

@@ -128,6 +128,7 @@ def reconstruct_spherical(
     max_edge_factor: float = MAX_EDGE_FACTOR,
     max_view_angle_deg: float = MAX_VIEW_ANGLE_DEG,
     use_grid: bool = True,
+    creases: bool = True,
     quiet: bool = False,
 ) -> Mesh:
     """Mesh of one scan taken from inside a scene (see the module doc).
@@ -142,6 +143,8 @@ def reconstruct_spherical(
     max_view_angle_deg : a face steeper than this to its ray by more than the range noise
         explains is a depth jump; in ``(0, 90)``. Default :data:`MAX_VIEW_ANGLE_DEG`.
     use_grid : use the grid's connectivity when the cloud is organized.
+    creases : add a point where an edge crosses a crease, and split its faces there
+        (:func:`_split_creases`).
     quiet : no progress line.
 
     Returns
@@ -192,7 +195,7 @@ def reconstruct_spherical(
         reasons = {}
         if grid is not None:
             faces, reasons["back_facing"] = _orient_to_sensor(local, faces)
-        reasons["long_edge"], reasons["depth_jump"], reasons["range_step"], short, long_, noise = _carve(
+        reasons["long_edge"], reasons["depth_jump"], reasons["range_step"], short, long_, noise, sides = _carve(
             directions, distance, faces, n, max_edge_factor, max_view_angle_deg)
     carved, drop = {}, np.zeros(len(faces), bool)
     for name, mask in reasons.items():
@@ -201,10 +204,14 @@ def reconstruct_spherical(
     hanging = _hanging_faces(faces[~drop], n)
     carved["hanging"] = int(np.count_nonzero(hanging))
     drop[np.flatnonzero(~drop)[hanging]] = True
-    kept = faces[~drop] if order is None else order[faces[~drop]]
-    kept = kept.astype(index_dtype(n))
+    ends, corners, kept = _split_creases(directions, distance, faces[~drop], sides, noise, creases)
+    if order is not None:
+        ends = order[ends]
+        kept = np.where(kept < n, order[np.minimum(kept, n - 1)], kept)
+    vertices, normals, colors, attributes = _with_corners(cloud, ends, origin + corners)
+    kept = kept.astype(index_dtype(len(vertices)))
     used = np.zeros(n, bool)
-    used[kept.ravel()] = True
+    used[kept[kept < n]] = True
     finite = np.isfinite(short) & np.isfinite(long_)
     metadata = {
         "connectivity": "sphere" if grid is None else "grid",
@@ -219,10 +226,65 @@ def reconstruct_spherical(
         "range_noise": noise,
         "wrapped": wrapped,
         "bridged": bridged,
+        "creases": len(ends),
         "max_edge_factor": max_edge_factor,
         "max_view_angle_deg": max_view_angle_deg,
     }
-    return Mesh(points, kept, normals=cloud.normals, colors=cloud.colors, attributes=cloud.attributes, metadata=metadata)
+    return Mesh(vertices, kept, normals=normals, colors=colors, attributes=attributes, metadata=metadata)
+
+
+CREASE_TURN_DEG = 20.0
+"""An edge crosses a crease when the planes fitted on its two sides turn by more than this
+where they meet (see :func:`_split_creases`)."""
+
+CREASE_OFFSET_SIGMAS = 2.0
+"""... and their corner lies farther off the edge than this many times the range noise."""
+
+
+def _split_creases(directions, distance, faces, sides, noise: float, enabled: bool):
+    """``(ends (k, 2), corners (k, 3), faces)``: the edges of ``faces`` that cross a crease,
+    the corner on each (relative to the sensor), and the faces split there.
+
+    Between two scan lines, or two points, on either side of a building's corner, an edge
+    cuts the corner by up to half its length; the corner of the two sides' planes along the
+    edge (:func:`~.spherical_kernels.crease_corners`) is added as a point and the faces
+    holding the edge are split at it, so the mesh follows both surfaces to their crease."""
+    from . import spherical_kernels as kernels
+
+    none = np.zeros((0, 2), np.int64), np.zeros((0, 3)), faces.astype(np.int64)
+    if not enabled or len(faces) == 0:
+        return none
+    indptr, indices, slope = sides
+    faces = np.ascontiguousarray(faces, dtype=np.int64)
+    d = np.ascontiguousarray(np.nan_to_num(directions))
+    ends = np.empty((3 * len(faces), 2), np.int64)
+    corner = np.empty((3 * len(faces), 3))
+    split = np.empty((len(faces), 3), np.int64)
+    k = kernels.crease_corners(d, distance, faces, indptr, indices, slope, float(np.cos(np.radians(CREASE_TURN_DEG))),
+                               CREASE_OFFSET_SIGMAS * noise, split, ends, corner)
+    if k == 0:
+        return none
+    n = len(directions)
+    split[split >= 0] += n
+    xyz = np.concatenate([d * distance[:, None], corner[:k]])
+    out = np.empty((4 * len(faces), 3), np.int64)
+    m = kernels.split_faces(faces, split, xyz, out)
+    return ends[:k], corner[:k], out[:m]
+
+
+def _with_corners(cloud: PointCloud, ends: np.ndarray, corners: np.ndarray):
+    """``(vertices, normals, colors, attributes)``: the cloud's points and per-point arrays
+    followed by ``corners (k, 3)``, each taking the arrays of the nearer end of its edge ``ends (k, 2)``."""
+    if len(ends) == 0:
+        return cloud.points, cloud.normals, cloud.colors, cloud.attributes
+    pts = cloud.points
+    nearer = np.where(np.linalg.norm(corners - pts[ends[:, 0]], axis=1) <= np.linalg.norm(corners - pts[ends[:, 1]], axis=1), ends[:, 0], ends[:, 1])
+
+    def extended(values):
+        return None if values is None else np.concatenate([values, values[nearer]])
+
+    return (np.concatenate([pts, corners]), extended(cloud.normals), extended(cloud.colors),
+            {name: extended(values) for name, values in cloud.attributes.items()})
 
 
 HANGING_FACES = 3
@@ -396,10 +458,12 @@ def _angles(directions: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
 
 
 def _carve(directions, distance, faces, n, max_edge_factor: float, max_view_angle_deg: float):
-    """``(long_edge, depth_jump, range_step, short, long, noise)``: the three carving masks
-    of ``faces`` (see the module doc), each point's short and long sampling step (radians,
-    NaN for points in no face) and the range noise (the robust spread of the range second
-    differences, in the points' units)."""
+    """``(long_edge, depth_jump, range_step, short, long, noise, sides)``: the three carving
+    masks of ``faces`` (see the module doc), each point's short and long sampling step
+    (radians, NaN for points in no face), the range noise (the robust spread of the range
+    second differences, in the points' units) and ``(indptr, indices, slope)``: the faces'
+    edges as CSR and each end's own-side slope of the inverse range along them
+    (:func:`~.spherical_kernels.side_slopes`)."""
     from . import spherical_kernels as kernels
 
     faces = np.ascontiguousarray(faces, dtype=np.int64)
@@ -422,9 +486,14 @@ def _carve(directions, distance, faces, n, max_edge_factor: float, max_view_angl
     long_edge, depth_jump = np.empty(len(faces), np.bool_), np.empty(len(faces), np.bool_)
     kernels.carve(d, distance, faces, short, long_, axis, max_edge_factor, float(np.tan(np.radians(max_view_angle_deg))),
                   DEPTH_NOISE_SIGMAS * noise, long_edge, depth_jump)
+    m = len(indices)
+    slope, spread, reach = np.empty(m), np.empty(m), np.empty(m)
+    with np.errstate(divide="ignore"):  # points at the sensor are in no face
+        w = 1.0 / distance
+    kernels.side_slopes(d, w, indptr, indices, ACROSS_COS, slope, spread, reach)
     range_step = np.empty(len(faces), np.bool_)
-    kernels.range_steps(d, distance, faces, indptr, indices, ACROSS_COS, DEPTH_NOISE_SIGMAS * noise, STEP_BEND, STEP_MIN_JUMP, range_step)
-    return long_edge, depth_jump, range_step, short, long_, noise
+    kernels.range_steps(d, distance, faces, indptr, indices, slope, spread, reach, DEPTH_NOISE_SIGMAS * noise, STEP_BEND, STEP_MIN_JUMP, range_step)
+    return long_edge, depth_jump, range_step, short, long_, noise, (indptr, indices, slope)
 
 
 HALF_ANGLE_DEG = 80.0

@@ -254,7 +254,7 @@ def _entry(indptr, indices, a, b):
 
 
 @njit(cache=True)
-def range_steps(d, r, faces, indptr, indices, across_cos, allowance, bend, min_jump, out):
+def range_steps(d, r, faces, indptr, indices, slope, noise, reach, allowance, bend, min_jump, out):
     """``out[f]`` when an edge of face ``f`` steps in inverse range (``w = 1 / r``) by more
     than the surfaces on either side of it explain.
 
@@ -270,12 +270,10 @@ def range_steps(d, r, faces, indptr, indices, across_cos, allowance, bend, min_j
     slopes' noise, plus ``bend`` times ``w`` times the angle spanned (curved surfaces).
     Edges whose ends' ranges differ by at most ``min_jump`` of the nearer, and edges with
     either end's side undetermined, are not judged. Each edge is judged once, from its
-    lower end."""
+    lower end. ``slope``, ``noise``, ``reach``: :func:`side_slopes` of ``w``."""
     w = 1.0 / r
     n = d.shape[0]
     m = indices.shape[0]
-    slope, noise, reach = np.empty(m), np.empty(m), np.empty(m)
-    side_slopes(d, w, indptr, indices, across_cos, slope, noise, reach)
     step = np.zeros(m, np.bool_)
     for a in range(n):
         for ea in range(indptr[a], indptr[a + 1]):
@@ -305,6 +303,126 @@ def range_steps(d, r, faces, indptr, indices, across_cos, allowance, bend, min_j
             if e >= 0 and step[e]:
                 out[f] = True
                 break
+
+
+@njit(cache=True)
+def _corner(d, r, a, b, sa, sb, turn_cos, min_offset, out):
+    """The corner on the edge ``a -> b`` of the planes whose inverse-range slopes leaving ``a``
+    towards ``b`` and ``b`` towards ``a`` are ``sa`` and ``sb`` (see :func:`crease_corners`)
+    into ``out (3,)``, relative to the sensor; whether there is one."""
+    c2 = (d[a, 0] - d[b, 0]) ** 2 + (d[a, 1] - d[b, 1]) ** 2 + (d[a, 2] - d[b, 2]) ** 2
+    if c2 == 0.0 or np.isnan(sa) or np.isnan(sb):
+        return False
+    sin_t = np.sqrt(c2 * (1.0 - 0.25 * c2))
+    cos_t = 1.0 - 0.5 * c2
+    wa, wb = 1.0 / r[a], 1.0 / r[b]
+    dot = 0.0
+    la = lb = 0.0
+    for i in range(3):
+        ta = (d[b, i] - d[a, i] * cos_t) / sin_t
+        tb = (d[a, i] - d[b, i] * cos_t) / sin_t
+        va = ta * wa - d[a, i] * sa  # the trace of a's plane, leaving a towards b
+        vb = tb * wb - d[b, i] * sb  # and of b's, leaving b towards a
+        dot += va * vb
+        la += va * va
+        lb += vb * vb
+    if la == 0.0 or lb == 0.0 or -dot / np.sqrt(la * lb) >= turn_cos:
+        return False
+    t = np.arctan2(wa - wb * cos_t - sb * sin_t, wb * sin_t - sb * cos_t - sa)
+    if t < 0.0:
+        t += np.pi
+    if not (0.0 < t < np.arctan2(sin_t, cos_t)):
+        return False
+    wc = wa * np.cos(t) + sa * np.sin(t)
+    if not wc > 0.0:
+        return False
+    ab2 = cross2 = 0.0
+    for i in range(3):
+        out[i] = (d[a, i] * np.cos(t) + (d[b, i] - d[a, i] * cos_t) / sin_t * np.sin(t)) / wc
+    for i in range(3):
+        j, k = (i + 1) % 3, (i + 2) % 3
+        abj, abk = d[b, j] * r[b] - d[a, j] * r[a], d[b, k] * r[b] - d[a, k] * r[a]
+        acj, ack = out[j] - d[a, j] * r[a], out[k] - d[a, k] * r[a]
+        cross2 += (acj * abk - ack * abj) ** 2
+        ab2 += (d[b, i] * r[b] - d[a, i] * r[a]) ** 2
+    offset = np.sqrt(cross2 / ab2)
+    return min_offset < offset < np.sqrt(ab2)
+
+
+@njit(cache=True)
+def crease_corners(d, r, faces, indptr, indices, slope, turn_cos, min_offset, split, ends, corner):
+    """The corners of the edges of ``faces (m, 3)`` that cross a crease; returns their count
+    ``k``: ``ends[:k] (k, 2)`` each edge's points, lower first, ``corner[:k] (k, 3)`` its
+    corner relative to the sensor (the points' units), and ``split (m, 3)`` the row of the
+    corner on the edge from corner ``q`` to ``q + 1`` of each face (-1 for none).
+
+    Along the arc from ``a`` to ``b`` (angle ``T``), each end's own side (its
+    :func:`side_slopes`) is a plane whose inverse range is ``w_a cos t + s_a sin t`` at the
+    angle ``t`` from ``a`` (and likewise from ``b``); the corner is where the two agree. An
+    edge crosses a crease when that point lies strictly inside the arc, the two planes'
+    traces in the arc's plane turn by more than ``arccos(turn_cos)`` there, and the corner
+    lies more than ``min_offset`` (and less than the edge's length) off the edge."""
+    row = np.full(indices.shape[0], -2, np.int64)  # per CSR entry (lower end): -2 not judged, -1 no corner
+    k = 0
+    for f in range(faces.shape[0]):
+        for q in range(3):
+            a, b = faces[f, q], faces[f, (q + 1) % 3]
+            if b < a:
+                a, b = b, a
+            ea = _entry(indptr, indices, a, b)
+            split[f, q] = -1
+            if ea < 0:
+                continue
+            if row[ea] == -2:
+                eb = _entry(indptr, indices, b, a)
+                row[ea] = -1
+                if eb >= 0 and _corner(d, r, a, b, slope[ea], slope[eb], turn_cos, min_offset, corner[k]):
+                    ends[k, 0], ends[k, 1] = a, b
+                    row[ea] = k
+                    k += 1
+            split[f, q] = row[ea]
+    return k
+
+
+@njit(cache=True)
+def split_faces(faces, split, xyz, out):
+    """Split each face of ``faces (m, 3)`` at the new points ``split (m, 3)`` on its edges
+    (``split[f, q]`` on the edge from corner ``q`` to ``q + 1``, -1 for none) into ``out (4 m,
+    3)``, orientation kept, a quad left by two splits cut along its shorter diagonal (over
+    ``xyz``); returns the number of faces written."""
+    k = 0
+    for f in range(faces.shape[0]):
+        cuts = (split[f, 0] >= 0) + (split[f, 1] >= 0) + (split[f, 2] >= 0)
+        if cuts == 0:
+            out[k] = faces[f]
+            k += 1
+            continue
+        # rotate so that the first edge is split and, with two splits, the last is not
+        q = 0
+        while not (split[f, q] >= 0 and (cuts != 2 or split[f, (q + 2) % 3] < 0)):
+            q += 1
+        v0, v1, v2 = faces[f, q], faces[f, (q + 1) % 3], faces[f, (q + 2) % 3]
+        s0, s1, s2 = split[f, q], split[f, (q + 1) % 3], split[f, (q + 2) % 3]
+        if cuts == 1:
+            out[k, 0], out[k, 1], out[k, 2] = v0, s0, v2
+            out[k + 1, 0], out[k + 1, 1], out[k + 1, 2] = s0, v1, v2
+            k += 2
+        elif cuts == 2:
+            out[k, 0], out[k, 1], out[k, 2] = s0, v1, s1
+            if np.sum((xyz[v0] - xyz[s1]) ** 2) <= np.sum((xyz[s0] - xyz[v2]) ** 2):
+                out[k + 1, 0], out[k + 1, 1], out[k + 1, 2] = v0, s0, s1
+                out[k + 2, 0], out[k + 2, 1], out[k + 2, 2] = v0, s1, v2
+            else:
+                out[k + 1, 0], out[k + 1, 1], out[k + 1, 2] = v0, s0, v2
+                out[k + 2, 0], out[k + 2, 1], out[k + 2, 2] = s0, s1, v2
+            k += 3
+        else:
+            out[k, 0], out[k, 1], out[k, 2] = v0, s0, s2
+            out[k + 1, 0], out[k + 1, 1], out[k + 1, 2] = s0, v1, s1
+            out[k + 2, 0], out[k + 2, 1], out[k + 2, 2] = s2, s1, v2
+            out[k + 3, 0], out[k + 3, 1], out[k + 3, 2] = s0, s1, s2
+            k += 4
+    return k
 
 
 @njit(cache=True)
