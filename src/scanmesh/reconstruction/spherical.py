@@ -56,10 +56,21 @@ the sphere of directions about the sensor:
   - ``hanging`` — after the rules above, a fan of at most :data:`HANGING_FACES` faces that
     meets the rest at one point only, beside a larger fan there, so that the result is a
     manifold at its points as well as its edges.
+- **Creases** (``creases``). An edge between two scan lines on either side of a
+  building's corner, or of a wall's join with the floor, cuts the corner by up to half its
+  length: 80% of the street's line scan's misses (surface farther than 1 cm from the mesh)
+  had only their own surface's points around them, and lay a median 13 cm off. Along each
+  kept edge the two ends' own-side planes (the ones ``range_step`` fits) meet at a point;
+  where that point lies inside the edge, the planes turn there by more than
+  :data:`CREASE_TURN_DEG` and it lies more than :data:`CREASE_OFFSET_SIGMAS` times the range
+  noise off the edge, it is added as a vertex and the faces holding the edge are split
+  there (:func:`_split_creases`), so the mesh follows both surfaces into their corner.
 
-Vertices of the result are the scan's points, in order; faces are counter-clockwise
-seen from the sensor. ``metadata["unreferenced_vertices"]`` counts every point no face
-uses: hidden points, points at the sensor, and points whose every face was carved.
+Vertices of the result are the scan's points, in order, then the corners added at creases
+(``metadata["creases"]``; each takes the normal, colour and attributes of the nearer end of
+its edge); faces are counter-clockwise seen from the sensor.
+``metadata["unreferenced_vertices"]`` counts every point no face uses: hidden points,
+points at the sensor, and points whose every face was carved.
 """
 
 from __future__ import annotations
@@ -150,7 +161,8 @@ def reconstruct_spherical(
     Returns
     -------
     Mesh with the scan's points as vertices (same order, with their normals, colours,
-    attributes), faces ``(m, 3)`` counter-clockwise seen from the sensor. ``metadata``:
+    attributes), then the corners added at creases, faces ``(m, 3)`` counter-clockwise seen
+    from the sensor. ``metadata``:
     ``connectivity`` ("grid" or "sphere"), ``sensor`` (3 floats), ``faces_before``,
     ``faces_after``, ``carved`` (faces per reason, each counted once in the order
     back_facing, long_edge, depth_jump, range_step, then ``hanging``: fans of at most
@@ -158,8 +170,8 @@ def reconstruct_spherical(
     estimate, in the points' units), ``hidden`` (points represented by another on their ray),
     ``at_sensor``, ``unreferenced_vertices``, ``median_steps`` (the median short and long
     sampling steps, radians), ``wrapped`` (grid columns joined across the
-    seam), ``bridged`` (faces added over grid dropouts, counted in ``faces_before``) and the
-    two thresholds.
+    seam), ``bridged`` (faces added over grid dropouts, counted in ``faces_before``),
+    ``creases`` (corners added) and the two thresholds.
     """
     from ..progress import Progress
 

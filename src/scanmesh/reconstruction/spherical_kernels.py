@@ -336,7 +336,7 @@ def _corner(d, r, a, b, sa, sb, turn_cos, min_offset, out):
     wc = wa * np.cos(t) + sa * np.sin(t)
     if not wc > 0.0:
         return False
-    ab2 = cross2 = 0.0
+    ab2 = ac2 = bc2 = cross2 = 0.0
     for i in range(3):
         out[i] = (d[a, i] * np.cos(t) + (d[b, i] - d[a, i] * cos_t) / sin_t * np.sin(t)) / wc
     for i in range(3):
@@ -345,8 +345,10 @@ def _corner(d, r, a, b, sa, sb, turn_cos, min_offset, out):
         acj, ack = out[j] - d[a, j] * r[a], out[k] - d[a, k] * r[a]
         cross2 += (acj * abk - ack * abj) ** 2
         ab2 += (d[b, i] * r[b] - d[a, i] * r[a]) ** 2
-    offset = np.sqrt(cross2 / ab2)
-    return min_offset < offset < np.sqrt(ab2)
+        ac2 += (out[i] - d[a, i] * r[a]) ** 2
+        bc2 += (out[i] - d[b, i] * r[b]) ** 2
+    # within the edge's reach of both ends and at most half its length off it (a right angle's most)
+    return min_offset ** 2 < cross2 / ab2 <= 0.25 * ab2 and ac2 <= ab2 and bc2 <= ab2
 
 
 @njit(cache=True)
@@ -361,7 +363,8 @@ def crease_corners(d, r, faces, indptr, indices, slope, turn_cos, min_offset, sp
     angle ``t`` from ``a`` (and likewise from ``b``); the corner is where the two agree. An
     edge crosses a crease when that point lies strictly inside the arc, the two planes'
     traces in the arc's plane turn by more than ``arccos(turn_cos)`` there, and the corner
-    lies more than ``min_offset`` (and less than the edge's length) off the edge."""
+    lies more than ``min_offset`` off the edge, at most half the edge's length off it (a right
+    angle's most) and within that length of both ends."""
     row = np.full(indices.shape[0], -2, np.int64)  # per CSR entry (lower end): -2 not judged, -1 no corner
     k = 0
     for f in range(faces.shape[0]):
