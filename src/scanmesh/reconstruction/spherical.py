@@ -245,12 +245,18 @@ def reconstruct_spherical(
     return Mesh(vertices, kept, normals=normals, colors=colors, attributes=attributes, metadata=metadata)
 
 
-CREASE_TURN_DEG = 20.0
+CREASE_TURN_DEG = 30.0
 """An edge crosses a crease when the planes fitted on its two sides turn by more than this
-where they meet (see :func:`_split_creases`)."""
+where they meet (see :func:`_split_creases`). Measured on the synthetic room, street and
+tunnel (line scans 2.25 x 0.15 degrees and terrestrial 2 x 0.5, unorganized, 5 mm noise):
+from 10 to 45 degrees the coverage and the faces off the truth stay the same (within 0.1
+points and 0.01%), while the corners added on the tunnel's curved vault fall from 5,926
+and 1,718 to 1,488 and 448; at 30, 2,355 and 670 — a margin below the 45 degrees of a
+chamfer."""
 
 CREASE_OFFSET_SIGMAS = 2.0
-"""... and their corner lies farther off the edge than this many times the range noise."""
+"""... and their corner lies farther off the edge than this many times the range noise (the
+cut the edge makes is then more than the noise spreads the points)."""
 
 
 def _split_creases(directions, distance, faces, sides, noise: float, enabled: bool):
