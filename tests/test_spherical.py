@@ -190,13 +190,32 @@ def test_faces_across_a_crease_are_split_at_its_corner(organized):
     corners = split.vertices[n:]
     assert split.metadata["creases"] == len(corners) > 1000 and plain.metadata["creases"] == 0
     assert np.array_equal(split.vertices[:n], cloud.points)
-    off = _off_the_room(corners)  # the range noise is 2 mm; measured: median 2.1 mm, 95% 10.4 mm
-    assert np.median(off) < 0.003 and np.percentile(off, 95) < 0.0125
+    off = _off_the_room(corners)  # the range noise is 2 mm; measured: median 1.4-1.6 mm, 95% 6.6-6.9, 99% 13-15
+    assert np.median(off) < 0.003 and np.percentile(off, 95) < 0.01 and np.percentile(off, 99) < 0.02
     far = [np.mean(_off_the_room(_on_faces(m)) > 0.01) for m in (plain, split)]
     assert far[1] < 0.2 * far[0], far  # measured: 1.0% of the points on faces more than 1 cm off, then 0.16%
     q = scanmesh.quality(split)
     assert q.nonmanifold_edges == q.nonmanifold_vertices == 0
     assert len(boundary_loops(split.faces)) == len(boundary_loops(plain.faces))  # a split rim edge is two
+
+
+@pytest.mark.parametrize("cuts", [(0,), (1,), (2,), (0, 1), (1, 2), (2, 0), (0, 1, 2)])
+def test_a_face_split_on_one_two_or_three_edges_is_tiled_by_faces_turned_like_it(cuts):
+    """Face (0, 1, 2) with new points 3, 4, 5 at the middles of its edges 0-1, 1-2, 2-0."""
+    from scanmesh.reconstruction.spherical_kernels import split_faces
+
+    xyz = np.array([[0.0, 0.0, 1.0], [2.0, 0.0, 1.0], [0.5, 1.5, 1.0]])
+    xyz = np.concatenate([xyz, (xyz + np.roll(xyz, -1, axis=0)) / 2])
+    split = np.full((1, 3), -1, np.int64)
+    for q in cuts:
+        split[0, q] = 3 + q
+    out = np.empty((4, 3), np.int64)
+    m = split_faces(np.array([[0, 1, 2]]), split, xyz, out)
+    assert m == len(cuts) + 1
+    a, b, c = (xyz[out[:m, k]] for k in range(3))
+    z = np.cross(b - a, c - a)[:, 2]  # twice the signed area, seen from +z
+    assert (z > 0).all() and np.isclose(z.sum(), np.cross(xyz[1] - xyz[0], xyz[2] - xyz[0])[2])
+    assert set(out[:m].ravel()) == {0, 1, 2, *(3 + q for q in cuts)}
 
 
 @pytest.mark.parametrize("seed", range(3))

@@ -19,9 +19,9 @@ the sphere of directions about the sensor:
   dropout) bridged by two faces over the diamond its neighbours leave open
   (:func:`_dropout_faces`). Unorganized points are taken in Morton order on the sphere
   (:func:`_sphere_order`): the result does not depend on their order.
-- **Lift and carve.** The faces join the points themselves; what the triangulation adds
-  that is not surface is carved, as the planar range path does, with the rules stated on
-  the sphere:
+- **Lift and carve.** The faces join the points themselves (creases, below, add corners);
+  what the triangulation adds that is not surface is carved, as the planar range path does,
+  with the rules stated on the sphere:
 
   - ``long_edge`` — an edge longer *on the sphere* than ``max_edge_factor`` times the
     sampling step in its own direction bridges missing samples (dropouts, the blind cone
@@ -164,7 +164,8 @@ def reconstruct_spherical(
     attributes), then the corners added at creases, faces ``(m, 3)`` counter-clockwise seen
     from the sensor. ``metadata``:
     ``connectivity`` ("grid" or "sphere"), ``sensor`` (3 floats), ``faces_before``,
-    ``faces_after``, ``carved`` (faces per reason, each counted once in the order
+    ``faces_after`` (after the crease splits, which add faces), ``carved`` (faces per
+    reason, each counted once in the order
     back_facing, long_edge, depth_jump, range_step, then ``hanging``: fans of at most
     :data:`HANGING_FACES` faces left joined to the rest at one point), ``range_noise`` (the
     estimate, in the points' units), ``hidden`` (points represented by another on their ray),
@@ -207,7 +208,7 @@ def reconstruct_spherical(
         reasons = {}
         if grid is not None:
             faces, reasons["back_facing"] = _orient_to_sensor(local, faces)
-        reasons["long_edge"], reasons["depth_jump"], reasons["range_step"], short, long_, noise, sides = _carve(
+        reasons["long_edge"], reasons["depth_jump"], reasons["range_step"], short, long_, noise = _carve(
             directions, distance, faces, n, max_edge_factor, max_view_angle_deg)
     carved, drop = {}, np.zeros(len(faces), bool)
     for name, mask in reasons.items():
@@ -216,7 +217,7 @@ def reconstruct_spherical(
     hanging = _hanging_faces(faces[~drop], n)
     carved["hanging"] = int(np.count_nonzero(hanging))
     drop[np.flatnonzero(~drop)[hanging]] = True
-    ends, corners, kept = _split_creases(directions, distance, faces[~drop], sides, noise, creases)
+    ends, corners, kept = _split_creases(directions, distance, faces[~drop], noise, creases)
     if order is not None:
         ends = order[ends]
         kept = np.where(kept < n, order[np.minimum(kept, n - 1)], kept)
@@ -259,7 +260,7 @@ CREASE_OFFSET_SIGMAS = 2.0
 cut the edge makes is then more than the noise spreads the points)."""
 
 
-def _split_creases(directions, distance, faces, sides, noise: float, enabled: bool):
+def _split_creases(directions, distance, faces, noise: float, enabled: bool):
     """``(ends (k, 2), corners (k, 3), faces)``: the edges of ``faces`` that cross a crease,
     the corner on each (relative to the sensor), and the faces split there.
 
@@ -272,9 +273,15 @@ def _split_creases(directions, distance, faces, sides, noise: float, enabled: bo
     none = np.zeros((0, 2), np.int64), np.zeros((0, 3)), faces.astype(np.int64)
     if not enabled or len(faces) == 0:
         return none
-    indptr, indices, slope = sides
     faces = np.ascontiguousarray(faces, dtype=np.int64)
     d = np.ascontiguousarray(np.nan_to_num(directions))
+    # each side's plane over the kept faces only: across a carved depth jump a side reaches
+    # the hidden surface (35 of 2,183 corners of a room more than 2 cm off, then 6)
+    indptr, indices = kernels.adjacency(faces, len(directions))
+    slope, spread, reach = np.empty(len(indices)), np.empty(len(indices)), np.empty(len(indices))
+    with np.errstate(divide="ignore"):
+        w = 1.0 / distance
+    kernels.side_slopes(d, w, indptr, indices, ACROSS_COS, slope, spread, reach)
     ends = np.empty((3 * len(faces), 2), np.int64)
     corner = np.empty((3 * len(faces), 3))
     split = np.empty((len(faces), 3), np.int64)
@@ -476,12 +483,10 @@ def _angles(directions: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
 
 
 def _carve(directions, distance, faces, n, max_edge_factor: float, max_view_angle_deg: float):
-    """``(long_edge, depth_jump, range_step, short, long, noise, sides)``: the three carving
-    masks of ``faces`` (see the module doc), each point's short and long sampling step
-    (radians, NaN for points in no face), the range noise (the robust spread of the range
-    second differences, in the points' units) and ``(indptr, indices, slope)``: the faces'
-    edges as CSR and each end's own-side slope of the inverse range along them
-    (:func:`~.spherical_kernels.side_slopes`)."""
+    """``(long_edge, depth_jump, range_step, short, long, noise)``: the three carving masks
+    of ``faces`` (see the module doc), each point's short and long sampling step (radians,
+    NaN for points in no face) and the range noise (the robust spread of the range second
+    differences, in the points' units)."""
     from . import spherical_kernels as kernels
 
     faces = np.ascontiguousarray(faces, dtype=np.int64)
@@ -511,7 +516,7 @@ def _carve(directions, distance, faces, n, max_edge_factor: float, max_view_angl
     kernels.side_slopes(d, w, indptr, indices, ACROSS_COS, slope, spread, reach)
     range_step = np.empty(len(faces), np.bool_)
     kernels.range_steps(d, distance, faces, indptr, indices, slope, spread, reach, DEPTH_NOISE_SIGMAS * noise, STEP_BEND, STEP_MIN_JUMP, range_step)
-    return long_edge, depth_jump, range_step, short, long_, noise, (indptr, indices, slope)
+    return long_edge, depth_jump, range_step, short, long_, noise
 
 
 HALF_ANGLE_DEG = 80.0
