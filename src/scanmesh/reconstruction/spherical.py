@@ -208,7 +208,7 @@ def reconstruct_spherical(
         reasons = {}
         if grid is not None:
             faces, reasons["back_facing"] = _orient_to_sensor(local, faces)
-        reasons["long_edge"], reasons["depth_jump"], reasons["range_step"], short, long_, noise = _carve(
+        reasons["long_edge"], reasons["depth_jump"], reasons["range_step"], short, long_, noise, sides = _carve(
             directions, distance, faces, n, max_edge_factor, max_view_angle_deg)
     carved, drop = {}, np.zeros(len(faces), bool)
     for name, mask in reasons.items():
@@ -217,7 +217,7 @@ def reconstruct_spherical(
     hanging = _hanging_faces(faces[~drop], n)
     carved["hanging"] = int(np.count_nonzero(hanging))
     drop[np.flatnonzero(~drop)[hanging]] = True
-    ends, corners, kept = _split_creases(directions, distance, faces[~drop], noise, creases)
+    ends, corners, kept = _split_creases(directions, distance, faces, drop, sides, noise, creases)
     if order is not None:
         ends = order[ends]
         kept = np.where(kept < n, order[np.minimum(kept, n - 1)], kept)
@@ -260,9 +260,10 @@ CREASE_OFFSET_SIGMAS = 2.0
 cut the edge makes is then more than the noise spreads the points)."""
 
 
-def _split_creases(directions, distance, faces, noise: float, enabled: bool):
-    """``(ends (k, 2), corners (k, 3), faces)``: the edges of ``faces`` that cross a crease,
-    the corner on each (relative to the sensor), and the faces split there.
+def _split_creases(directions, distance, faces, drop, sides, noise: float, enabled: bool):
+    """``(ends (k, 2), corners (k, 3), faces)``: the edges of the kept faces (``faces`` less
+    those marked in ``drop``) that cross a crease, the corner on each (relative to the
+    sensor), and the kept faces split there. ``sides``: :func:`_carve`'s, over all ``faces``.
 
     Between two scan lines, or two points, on either side of a building's corner, an edge
     cuts the corner by up to half its length; the corner of the two sides' planes along the
@@ -270,18 +271,24 @@ def _split_creases(directions, distance, faces, noise: float, enabled: bool):
     holding the edge are split at it, so the mesh follows both surfaces to their crease."""
     from . import spherical_kernels as kernels
 
-    none = np.zeros((0, 2), np.int64), np.zeros((0, 3)), faces.astype(np.int64)
-    if not enabled or len(faces) == 0:
+    n = len(directions)
+    kept = np.ascontiguousarray(faces[~drop], dtype=np.int64)
+    none = np.zeros((0, 2), np.int64), np.zeros((0, 3)), kept
+    if not enabled or len(kept) == 0:
         return none
-    faces = np.ascontiguousarray(faces, dtype=np.int64)
     d = np.ascontiguousarray(np.nan_to_num(directions))
     # each side's plane over the kept faces only: across a carved depth jump a side reaches
-    # the hidden surface (35 of 2,183 corners of a room more than 2 cm off, then 6)
-    indptr, indices = kernels.adjacency(faces, len(directions))
+    # the hidden surface (35 of 2,183 corners of a room more than 2 cm off, then 6). A point
+    # in no dropped face has the same ring as before (in face order): its fit is copied.
+    touched = np.zeros(n, np.bool_)
+    touched[faces[drop].ravel()] = True
+    indptr, indices = kernels.adjacency(kept, n)
     slope, spread, reach = np.empty(len(indices)), np.empty(len(indices)), np.empty(len(indices))
     with np.errstate(divide="ignore"):
         w = 1.0 / distance
-    kernels.side_slopes(d, w, indptr, indices, ACROSS_COS, slope, spread, reach)
+    kernels.side_slopes(d, w, indptr, indices, ACROSS_COS, touched, slope, spread, reach)
+    kernels.copy_rows(sides[0], sides[1], indptr, slope, ~touched)
+    faces = kept
     ends = np.empty((3 * len(faces), 2), np.int64)
     corner = np.empty((3 * len(faces), 3))
     split = np.empty((len(faces), 3), np.int64)
@@ -289,7 +296,6 @@ def _split_creases(directions, distance, faces, noise: float, enabled: bool):
                                CREASE_OFFSET_SIGMAS * noise, split, ends, corner)
     if k == 0:
         return none
-    n = len(directions)
     split[split >= 0] += n
     xyz = np.concatenate([d * distance[:, None], corner[:k]])
     out = np.empty((4 * len(faces), 3), np.int64)
@@ -483,10 +489,11 @@ def _angles(directions: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
 
 
 def _carve(directions, distance, faces, n, max_edge_factor: float, max_view_angle_deg: float):
-    """``(long_edge, depth_jump, range_step, short, long, noise)``: the three carving masks
-    of ``faces`` (see the module doc), each point's short and long sampling step (radians,
-    NaN for points in no face) and the range noise (the robust spread of the range second
-    differences, in the points' units)."""
+    """``(long_edge, depth_jump, range_step, short, long, noise, sides)``: the three carving
+    masks of ``faces`` (see the module doc), each point's short and long sampling step
+    (radians, NaN for points in no face), the range noise (the robust spread of the range
+    second differences, in the points' units) and ``(indptr, slope)``: the CSR of the faces'
+    edges and each end's own-side slope along them (:func:`~.spherical_kernels.side_slopes`)."""
     from . import spherical_kernels as kernels
 
     faces = np.ascontiguousarray(faces, dtype=np.int64)
@@ -513,10 +520,10 @@ def _carve(directions, distance, faces, n, max_edge_factor: float, max_view_angl
     slope, spread, reach = np.empty(m), np.empty(m), np.empty(m)
     with np.errstate(divide="ignore"):  # points at the sensor are in no face
         w = 1.0 / distance
-    kernels.side_slopes(d, w, indptr, indices, ACROSS_COS, slope, spread, reach)
+    kernels.side_slopes(d, w, indptr, indices, ACROSS_COS, np.ones(n, np.bool_), slope, spread, reach)
     range_step = np.empty(len(faces), np.bool_)
     kernels.range_steps(d, distance, faces, indptr, indices, slope, spread, reach, DEPTH_NOISE_SIGMAS * noise, STEP_BEND, STEP_MIN_JUMP, range_step)
-    return long_edge, depth_jump, range_step, short, long_, noise
+    return long_edge, depth_jump, range_step, short, long_, noise, (indptr, slope)
 
 
 HALF_ANGLE_DEG = 80.0

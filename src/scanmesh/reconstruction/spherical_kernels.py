@@ -178,7 +178,7 @@ def carve(d, r, faces, short, long_, axis, edge_factor, tan_angle, depth_noise, 
 
 
 @njit(cache=True)
-def side_slopes(d, w, indptr, indices, across_cos, slope, noise, reach):
+def side_slopes(d, w, indptr, indices, across_cos, only, slope, noise, reach):
     """For every CSR entry ``e`` (an edge from point ``a`` to ``b = indices[e]``): ``slope[e]``
     the gradient of ``w`` at ``a`` along the tangent towards ``b`` (per radian) from the
     plane fitted over the neighbours of ``a`` more than ``arccos(across_cos)`` from that
@@ -189,7 +189,9 @@ def side_slopes(d, w, indptr, indices, across_cos, slope, noise, reach):
     The fit is exact for a plane: its ``w`` is ``q . u`` over unit directions ``u``, and
     with ``q = w_a d_a + G`` (``G`` tangent at ``a``) a neighbour ``j`` has
     ``w_j - w_a + w_a (1 - d_a . d_j) = G . d_j``, linear in the tangent components of
-    ``d_j``; ``1 - d_a . d_j`` is half the squared chord, free of cancellation."""
+    ``d_j``; ``1 - d_a . d_j`` is half the squared chord, free of cancellation. Only the
+    points marked in ``only (n,) bool`` are fitted; the entries of the others are left as
+    they are."""
     n = d.shape[0]
     width = int(np.max(indptr[1:] - indptr[:-1])) if n else 0
     ring = np.empty(width, np.int64)
@@ -197,6 +199,8 @@ def side_slopes(d, w, indptr, indices, across_cos, slope, noise, reach):
     lift = np.empty(width)
     chord = np.empty(width)
     for a in range(n):
+        if not only[a]:
+            continue
         k = 0
         wa = w[a]
         for e in range(indptr[a], indptr[a + 1]):
@@ -242,6 +246,16 @@ def side_slopes(d, w, indptr, indices, across_cos, slope, noise, reach):
                     # the neighbours' noise, and a's own (it shifts every difference alike)
                     noise[e] = np.sqrt(2.0 * syy / det)
                     reach[e] = farthest
+
+
+@njit(cache=True)
+def copy_rows(indptr, values, into_indptr, into, rows):
+    """``into``'s CSR row of each point marked in ``rows`` set to ``values``' row of it (rows of equal length)."""
+    for a in range(rows.shape[0]):
+        if rows[a]:
+            start = into_indptr[a]
+            for e in range(indptr[a], indptr[a + 1]):
+                into[start + e - indptr[a]] = values[e]
 
 
 @njit(cache=True)
