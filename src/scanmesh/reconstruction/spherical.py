@@ -276,7 +276,7 @@ def _split_creases(directions, distance, faces, drop, sides, noise: float, enabl
     none = np.zeros((0, 2), np.int64), np.zeros((0, 3)), kept
     if not enabled or len(kept) == 0:
         return none
-    d = np.ascontiguousarray(np.nan_to_num(directions))
+    d, w, first_indptr, first_slope = sides
     # each side's plane over the kept faces only: across a carved depth jump a side reaches
     # the hidden surface (35 of 2,183 corners of a room more than 2 cm off, then 6). A point
     # in no dropped face has the same ring as before (in face order): its fit is copied.
@@ -284,22 +284,19 @@ def _split_creases(directions, distance, faces, drop, sides, noise: float, enabl
     touched[faces[drop].ravel()] = True
     indptr, indices = kernels.adjacency(kept, n)
     slope, spread, reach = np.empty(len(indices)), np.empty(len(indices)), np.empty(len(indices))
-    with np.errstate(divide="ignore"):
-        w = 1.0 / distance
     kernels.side_slopes(d, w, indptr, indices, ACROSS_COS, touched, slope, spread, reach)
-    kernels.copy_rows(sides[0], sides[1], indptr, slope, ~touched)
-    faces = kept
-    ends = np.empty((3 * len(faces), 2), np.int64)
-    corner = np.empty((3 * len(faces), 3))
-    split = np.empty((len(faces), 3), np.int64)
-    k = kernels.crease_corners(d, distance, faces, indptr, indices, slope, float(np.cos(np.radians(CREASE_TURN_DEG))),
+    kernels.copy_rows(first_indptr, first_slope, indptr, slope, ~touched)
+    ends = np.empty((3 * len(kept), 2), np.int64)
+    corner = np.empty((3 * len(kept), 3))
+    split = np.empty((len(kept), 3), np.int64)
+    k = kernels.crease_corners(d, distance, kept, indptr, indices, slope, float(np.cos(np.radians(CREASE_TURN_DEG))),
                                CREASE_OFFSET_SIGMAS * noise, split, ends, corner)
     if k == 0:
         return none
     split[split >= 0] += n
     xyz = np.concatenate([d * distance[:, None], corner[:k]])
-    out = np.empty((4 * len(faces), 3), np.int64)
-    m = kernels.split_faces(faces, split, xyz, out)
+    out = np.empty((4 * len(kept), 3), np.int64)
+    m = kernels.split_faces(kept, split, xyz, out)
     return ends[:k], corner[:k], out[:m]
 
 
@@ -492,7 +489,8 @@ def _carve(directions, distance, faces, n, max_edge_factor: float, max_view_angl
     """``(long_edge, depth_jump, range_step, short, long, noise, sides)``: the three carving
     masks of ``faces`` (see the module doc), each point's short and long sampling step
     (radians, NaN for points in no face), the range noise (the robust spread of the range
-    second differences, in the points' units) and ``(indptr, slope)``: the CSR of the faces'
+    second differences, in the points' units) and ``sides = (d, w, indptr, slope)``: the
+    directions (zero for points at the sensor), the inverse ranges, the CSR of the faces'
     edges and each end's own-side slope along them (:func:`~.spherical_kernels.side_slopes`)."""
     from . import spherical_kernels as kernels
 
@@ -523,7 +521,7 @@ def _carve(directions, distance, faces, n, max_edge_factor: float, max_view_angl
     kernels.side_slopes(d, w, indptr, indices, ACROSS_COS, np.ones(n, np.bool_), slope, spread, reach)
     range_step = np.empty(len(faces), np.bool_)
     kernels.range_steps(d, distance, faces, indptr, indices, slope, spread, reach, DEPTH_NOISE_SIGMAS * noise, STEP_BEND, STEP_MIN_JUMP, range_step)
-    return long_edge, depth_jump, range_step, short, long_, noise, (indptr, slope)
+    return long_edge, depth_jump, range_step, short, long_, noise, (d, w, indptr, slope)
 
 
 HALF_ANGLE_DEG = 80.0
