@@ -8,6 +8,7 @@ answers at once.
 from __future__ import annotations
 
 import argparse
+import gc
 import importlib
 import os
 import sys
@@ -54,6 +55,10 @@ def main(argv: list[str] | None = None) -> int:
         status = _run(args)
     if os.environ.get(JIT_LOG):
         print(f"scanmesh {args.verb}: {compiles.summary()}", file=sys.stderr)
+    if argv is None:
+        # Run as the program, which ends here: spare the interpreter's last collection over
+        # every object numba, scipy and Dask made (0.3-0.5 s, measured on `tin`).
+        gc.freeze()
     return status
 
 
