@@ -35,7 +35,6 @@ from .cluster import distributed, open_client, peak_rss, worker_peaks
 from .layout import CELLS_PER_TILE, build_layout
 from .spill import cell_table, plan_ranges, sample_range, spill_range, survey_hull
 from .tile_files import INDEX_NAME, tile_name, write_index
-from .tile_task import triangulate_tile
 
 DEFAULT_TILE_MAX = 1 << 19
 DEFAULT_TILE_MIN = 1 << 16
@@ -81,6 +80,14 @@ def _put(client, value):
     """A future of ``value`` for many tasks to share. Made by a task rather than scattered, so
     the scheduler can make it again when the worker holding it dies (scattered data is lost)."""
     return client.submit(_same, value, pure=False)
+
+
+def _triangulate_tile(*args) -> dict:
+    """:func:`.tile_task.triangulate_tile`, imported where the task runs: the client never
+    loads the tile kernels (scipy.spatial and numba caches, 0.35-0.6 s of its start)."""
+    from .tile_task import triangulate_tile
+
+    return triangulate_tile(*args)
 
 
 def _remove_strays(out: str) -> None:
@@ -188,7 +195,7 @@ def tin(
             written = names
             pieces = [os.path.join(spill, f"faces_{k:05d}.bin") if merge is not None else None for k in todo]
             futures = [
-                cl.submit(triangulate_tile, k, layout_f, table, hull_f, spill, path, n, piece, pure=False) for k, path, piece in zip(todo, names, pieces)
+                cl.submit(_triangulate_tile, k, layout_f, table, hull_f, spill, path, n, piece, pure=False) for k, path, piece in zip(todo, names, pieces)
             ]
             entries = _gather(cl, futures, "triangulating", quiet)
             t = lap("triangulate", t)
