@@ -4,12 +4,13 @@ Run: ``./dev python -m benchmarks.bench_tin [--points 1e7] [--repeats 3] [--chec
 
 A synthetic survey (``scanmesh synth terrain``, LAZ, cached under ``--cache``) is
 triangulated by the whole command ``scanmesh tin big.laz -o out/ --merge big.ply
---workers 2`` (start-up, cluster, decoding, bucketing, triangulation, writing, merging)
-and, in the same rounds, by Triangle (``triangle.triangulate``) and scipy's Qhull on the
+--workers 2`` (start-up, cluster, decoding, bucketing, triangulation, writing, merging,
+exit) and, in the same rounds, by Triangle (``triangle.triangulate``) and scipy's Qhull on the
 same float64 points already in memory (read by laspy outside the timing, as the tools
 cannot stream). Each tool runs in its own process (interleaved, median of
 ``--repeats``); the peak resident memory of each process is read from ``wait4`` (ours:
-the client's, and each worker's from the run's summary). ``--check`` also compares the
+the client's, and each worker's from the command's summary line). One more run through
+``scanmesh.tin``, untimed, gives the time of each stage. ``--check`` also compares the
 merged triangles with ``scanmesh.delaunay`` in memory. ``--workers 1`` measures strong
 scaling. Prints one markdown table with the ratios.
 """
@@ -71,16 +72,16 @@ def main(argv: list[str]) -> int:
         subprocess.run([sys.executable, "-m", "scanmesh.cli.main", "synth", "terrain", "--points", str(n), "-o", survey, "--quiet"], check=True)
     print(f"{versions('dask', 'distributed', 'lazrs', 'triangle', 'scipy')}; {n:,} survey points, {args.workers} workers\n")
     work = tempfile.mkdtemp(prefix="scanmesh-bench-tin-")
-    ours_cmd = [sys.executable, "-c", _OURS, survey, os.path.join(work, "out"), os.path.join(work, "big.ply"), str(args.workers)]
+    out, merged = os.path.join(work, "out"), os.path.join(work, "big.ply")
+    ours_cmd = [sys.executable, "-m", "scanmesh.cli.main", "tin", survey, "-o", out, "--merge", merged, "--workers", str(args.workers)]
     peers = [p for p in args.peers.split(",") if p]
     times: dict[str, list[float]] = {"scanmesh tin": [], **{p: [] for p in peers}}
     peaks: dict[str, list[int]] = {k: [] for k in times}
-    summary = {}
     for _ in range(args.repeats):
-        seconds, rss, out = _run(ours_cmd)
-        summary = json.loads(out)
+        seconds, rss, line = _run(ours_cmd)
+        workers = line.rsplit("workers", 1)[1].replace(",", " ").split()  # the summary line ends "workers 390, 364"
         times["scanmesh tin"].append(seconds)
-        peaks["scanmesh tin"].append(max([rss, *summary["peak_workers"]]))
+        peaks["scanmesh tin"].append(max([rss, *(float(w) * 2**20 for w in workers)]))
         for peer in peers:
             seconds, rss, out = _run([sys.executable, "-c", _PEER, peer, survey])
             times[peer].append(seconds)
@@ -92,7 +93,9 @@ def main(argv: list[str]) -> int:
     for name in times:
         t, p = float(np.median(times[name])), float(np.median(peaks[name]))
         print(f"| {name} | {fmt_time(t)} | {t / base:.2f} | {p / 2**20:.0f} MB | {p / ours_peak:.2f} |")
-    print(f"\nours, last run: stages {summary['stages']}; tiles {summary['tiles']}; loaded {summary['loaded'] / n:.2f} x the points; "
+    print("\nruns in order, seconds: " + "; ".join(f"{name} {' '.join(f'{t:.2f}' for t in ts)}" for name, ts in times.items()))
+    summary = json.loads(_run([sys.executable, "-c", _OURS, survey, out, merged, str(args.workers)])[2])
+    print(f"\nours, one more run through scanmesh.tin: stages {summary['stages']}; tiles {summary['tiles']}; loaded {summary['loaded'] / n:.2f} x the points; "
           f"peaks MB client {summary['peak_client'] / 2**20:.0f}, workers {[round(p / 2**20) for p in summary['peak_workers']]}; "
           f"{n / base / args.workers / 1e3:.0f}k points/s per worker, whole command")  # fmt: skip
     if args.check:
