@@ -71,9 +71,15 @@ def main(argv: list[str]) -> int:
     if not os.path.exists(survey):
         subprocess.run([sys.executable, "-m", "scanmesh.cli.main", "synth", "terrain", "--points", str(n), "-o", survey, "--quiet"], check=True)
     print(f"{versions('dask', 'distributed', 'lazrs', 'triangle', 'scipy')}; {n:,} survey points, {args.workers} workers\n")
-    work = tempfile.mkdtemp(prefix="scanmesh-bench-tin-")
-    out, merged = os.path.join(work, "out"), os.path.join(work, "big.ply")
-    ours_cmd = [sys.executable, "-m", "scanmesh.cli.main", "tin", survey, "-o", out, "--merge", merged, "--workers", str(args.workers)]
+    with tempfile.TemporaryDirectory(prefix="scanmesh-bench-tin-") as work:  # about 1 GB of outputs at 1e7
+        _compare(args, n, survey, work)
+    return 0
+
+
+def _compare(args, n: int, survey: str, work: str) -> None:
+    """Run ours and the peers in rounds on ``survey``, writing into ``work``; print the table."""
+    out_dir, merged = os.path.join(work, "out"), os.path.join(work, "big.ply")
+    ours_cmd = [sys.executable, "-m", "scanmesh.cli.main", "tin", survey, "-o", out_dir, "--merge", merged, "--workers", str(args.workers)]
     peers = [p for p in args.peers.split(",") if p]
     times: dict[str, list[float]] = {"scanmesh tin": [], **{p: [] for p in peers}}
     peaks: dict[str, list[int]] = {k: [] for k in times}
@@ -83,7 +89,7 @@ def main(argv: list[str]) -> int:
         times["scanmesh tin"].append(seconds)
         peaks["scanmesh tin"].append(max([rss, *(float(w) * 2**20 for w in workers)]))
         for peer in peers:
-            seconds, rss, out = _run([sys.executable, "-c", _PEER, peer, survey])
+            seconds, rss, _ = _run([sys.executable, "-c", _PEER, peer, survey])
             times[peer].append(seconds)
             peaks[peer].append(rss)
     base = float(np.median(times["scanmesh tin"]))
@@ -94,7 +100,7 @@ def main(argv: list[str]) -> int:
         t, p = float(np.median(times[name])), float(np.median(peaks[name]))
         print(f"| {name} | {fmt_time(t)} | {t / base:.2f} | {p / 2**20:.0f} MB | {p / ours_peak:.2f} |")
     print("\nruns in order, seconds: " + "; ".join(f"{name} {' '.join(f'{t:.2f}' for t in ts)}" for name, ts in times.items()))
-    summary = json.loads(_run([sys.executable, "-c", _OURS, survey, out, merged, str(args.workers)])[2])
+    summary = json.loads(_run([sys.executable, "-c", _OURS, survey, out_dir, merged, str(args.workers)])[2])
     print(f"\nours, one more run through scanmesh.tin: stages {summary['stages']}; tiles {summary['tiles']}; loaded {summary['loaded'] / n:.2f} x the points; "
           f"peaks MB client {summary['peak_client'] / 2**20:.0f}, workers {[round(p / 2**20) for p in summary['peak_workers']]}; "
           f"{n / base / args.workers / 1e3:.0f}k points/s per worker, whole command")  # fmt: skip
@@ -106,11 +112,10 @@ def main(argv: list[str]) -> int:
 
         las = laspy.read(survey)
         ref = scanmesh.delaunay(np.column_stack([las.x, las.y])).triangles
-        got = scanmesh.read(os.path.join(work, "big.ply")).faces
+        got = scanmesh.read(merged).faces
         same = _canonical(ref).tobytes() == _canonical(got).tobytes()
         print(f"\nexact: {len(got):,} tiled triangles {'equal' if same else 'DIFFER FROM'} the in-core {len(ref):,} "
-              f"({read_index(os.path.join(work, 'out'))['triangles']:,} in the index)")  # fmt: skip
-    return 0
+              f"({read_index(out_dir)['triangles']:,} in the index)")  # fmt: skip
 
 
 _OURS = r"""
