@@ -256,9 +256,16 @@ def test_grid_dropouts_are_bridged():
     qg, qs = scanmesh.quality(grid), scanmesh.quality(sphere)
     assert qg.nonmanifold_edges == 0
     # points where two carved fans touched: 12 before the bridging, 2 after it, 0 once the
-    # fans hanging by one point are dropped
-    assert qg.nonmanifold_vertices == 0 and qs.nonmanifold_vertices <= 3
-    assert qg.boundary_edges <= 1.5 * qs.boundary_edges
+    # fans hanging by one point are dropped; the unorganized scan's 2, at the zenith, are
+    # gone since the cut chords of its cap are put back
+    assert qg.nonmanifold_vertices == 0 and qs.nonmanifold_vertices == 0
+    assert sphere.metadata["rejoined"] > 0
+    # the grid has no faces over the zenith's cap, inside its last row: leave that loop out
+    up = grid.vertices - grid.metadata["sensor"]
+    high = np.degrees(np.arctan2(up[:, 2], np.hypot(up[:, 0], up[:, 1]))) > 88.5
+    zenith = sum(len(loop) for loop in boundary_loops(grid.faces) if high[loop].mean() > 0.5)
+    assert 180 <= zenith <= 200  # the last row's 180 edges (2-degree steps), a few dropouts in it
+    assert qg.boundary_edges - zenith <= 1.5 * qs.boundary_edges
     assert grid.metadata["unreferenced_vertices"] <= 0.001 * len(organized.points)
 
 
@@ -303,6 +310,36 @@ def test_a_face_hanging_by_one_point_is_dropped_and_what_hung_on_it_stays():
     fan = [(0, k, k % 6 + 1) for k in range(1, 7)]
     faces = np.array(fan + [(0, 7, 8), (7, 9, 8)])
     assert _hanging_faces(faces, 10).tolist() == [False] * 6 + [True, False]
+
+
+@pytest.mark.parametrize("restorable", [True, False])
+def test_carved_faces_that_join_two_fans_at_a_point_are_put_back(restorable):
+    """Six faces about point 0 with faces 1 and 4 carved: 0 is in two fans. Putting face 1
+    back joins them (then face 4 has nothing to join and stays carved); faces carved for
+    another reason than their length are never put back."""
+    from scanmesh.reconstruction.spherical import _rejoined
+
+    faces = np.array([(0, k, k % 6 + 1) for k in range(1, 7)])
+    drop = np.isin(np.arange(6), [1, 4])
+    back = _rejoined(faces, drop, np.full(6, restorable), 7)
+    assert back.tolist() == ([False, True, False, False, False, False] if restorable else [False] * 6)
+
+
+@pytest.mark.parametrize("sensor", ["tls", "line"])
+def test_the_cap_at_the_zenith_is_closed_without_a_pinch(sensor):
+    """Coarse unorganized scans: the last scan line about the zenith is a small circle whose
+    cap the long-edge rule used to cut in part, leaving fans joined at a point (2 points at
+    2 x 2 and 4 x 1 degrees, 1 for the line scanner)."""
+    from scanmesh.synthetic import LineScanner, SphericalScanner, room, scan_scene
+
+    scanner = SphericalScanner(4.0, 1.0) if sensor == "tls" else LineScanner(4.5, 0.3)
+    cloud = scan_scene(room(), scanner, noise=0.005, dropout=0.01, max_range=30.0, seed=0, organized=False)
+    mesh = scanmesh.reconstruct(cloud, method="spherical", quiet=True)
+    q = scanmesh.quality(mesh)
+    assert q.nonmanifold_edges == q.nonmanifold_vertices == 0
+    assert mesh.metadata["rejoined"] > 0
+    up = mesh.vertices[mesh.faces].mean(axis=1) - cloud.viewpoint[:3, 3]
+    assert np.any(np.degrees(np.arctan2(up[:, 2], np.hypot(up[:, 0], up[:, 1]))) > 89.0)  # a face over the cap
 
 
 def test_points_on_one_ray_keep_the_first_surface():

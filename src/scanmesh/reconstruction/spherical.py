@@ -53,6 +53,10 @@ the sphere of directions about the sensor:
     any angle to the ray is carved by it (tested).
   - ``back_facing`` (grid connectivity only) — a grid face clockwise seen from the
     sensor: folded over by a depth jump.
+  - put back (``metadata["rejoined"]``) — faces cut by the long-edge rule alone, each
+    edge within ``max_edge_factor`` line steps of both its ends, where that joins fans that
+    the cuts left meeting at one point (:func:`_rejoined`): the cap inside a terrestrial
+    scan's last line about the zenith, a small circle whose chords run along it at one end.
   - ``hanging`` — after the rules above, a fan of at most :data:`HANGING_FACES` faces that
     meets the rest at one point only, beside a larger fan there, so that the result is a
     manifold at its points as well as its edges.
@@ -172,7 +176,8 @@ def reconstruct_spherical(
     ``at_sensor``, ``unreferenced_vertices``, ``median_steps`` (the median short and long
     sampling steps, radians), ``wrapped`` (grid columns joined across the
     seam), ``bridged`` (faces added over grid dropouts, counted in ``faces_before``),
-    ``creases`` (corners added) and the two thresholds.
+    ``creases`` (corners added), ``rejoined`` (carved faces put back where they join fans
+    meeting at a point) and the two thresholds.
     """
     from ..progress import Progress
 
@@ -214,6 +219,13 @@ def reconstruct_spherical(
     for name, mask in reasons.items():
         carved[name] = int(np.count_nonzero(mask & ~drop))
         drop |= mask
+    length_only = reasons["long_edge"].copy()
+    for name, mask in reasons.items():
+        if name != "long_edge":
+            length_only &= ~mask
+    length_only[length_only] = _within_line_steps(directions, faces[length_only], long_, max_edge_factor)
+    rejoined = _rejoined(faces, drop, length_only, n)
+    drop &= ~rejoined
     hanging = _hanging_faces(faces[~drop], n)
     carved["hanging"] = int(np.count_nonzero(hanging))
     drop[np.flatnonzero(~drop)[hanging]] = True
@@ -240,6 +252,7 @@ def reconstruct_spherical(
         "wrapped": wrapped,
         "bridged": bridged,
         "creases": len(ends),
+        "rejoined": int(np.count_nonzero(rejoined)),
         "max_edge_factor": max_edge_factor,
         "max_view_angle_deg": max_view_angle_deg,
     }
@@ -313,6 +326,78 @@ def _with_corners(cloud: PointCloud, ends: np.ndarray, corners: np.ndarray):
 
     return (np.concatenate([pts, corners]), extended(cloud.normals), extended(cloud.colors),
             {name: extended(values) for name, values in cloud.attributes.items()})
+
+
+def _within_line_steps(directions: np.ndarray, faces: np.ndarray, long_: np.ndarray, edge_factor: float) -> np.ndarray:
+    """``(m,) bool``: the faces whose every edge, on the sphere, is at most ``edge_factor``
+    line steps (``long_``, radians) of both its ends: the length a face between two scan
+    lines may have, whichever way it runs."""
+    d = np.nan_to_num(directions)
+    ok = np.ones(len(faces), bool)
+    for k in range(3):
+        a, b = faces[:, k], faces[:, (k + 1) % 3]
+        angle = np.arctan2(np.linalg.norm(np.cross(d[a], d[b]), axis=1), np.einsum("ij,ij->i", d[a], d[b]))
+        with np.errstate(invalid="ignore"):
+            ok &= angle <= edge_factor * np.fmin(long_[a], long_[b])
+    return ok
+
+
+def _rejoined(faces: np.ndarray, drop: np.ndarray, restorable: np.ndarray, n: int) -> np.ndarray:
+    """``(m,) bool``: dropped faces put back where the kept ones meet at a point in several
+    fans. The ``restorable`` dropped faces form patches (joined through edges); a patch at
+    such a point, or all the patches around it together, is put back when that leaves
+    fewer of its corners in several fans and puts none there that was not.
+
+    Near the zenith of a terrestrial scan the scan lines are small circles about the pole,
+    and the cap inside the last one is triangulated by chords that run along the lines at
+    one end: the long-edge rule cuts some of them and leaves the cap in fans joined at a
+    point (1-2 such points on the coarse synthetic rooms). The chords are no longer than a
+    line step, and putting the cut ones back closes the cap."""
+    from ..mesh_topology import face_components, vertex_fans
+
+    back = np.zeros(len(faces), bool)
+    if not (drop & restorable).any():
+        return back
+    # all the work is on the faces at a corner of a candidate, kept or not
+    mark = np.zeros(n, bool)
+    mark[faces[drop & restorable]] = True
+    near = np.flatnonzero(mark[faces].any(axis=1))
+    F, gone, can = faces[near], drop[near], drop[near] & restorable[near]
+
+    def pinched(corners: np.ndarray, kept: np.ndarray) -> np.ndarray:
+        ids, local = np.unique(F[kept], return_inverse=True)
+        at = np.searchsorted(ids, corners).clip(max=max(len(ids) - 1, 0))
+        fans = vertex_fans(local.reshape(-1, 3), len(ids))
+        return corners[(ids[at] == corners) & (fans[at] > 1)] if len(ids) else corners[:0]
+
+    bad = pinched(np.flatnonzero(mark), ~gone)
+    if len(bad) == 0:
+        return back
+    rows = np.flatnonzero(can)
+    labels, _ = face_components(F[rows])
+    touch = np.isin(F[rows], bad).any(axis=1) & (labels >= 0)
+    patches = [rows[labels == k] for k in np.unique(labels[touch])]
+    for v in bad:  # and, per point, all the patches around it together: it may take more than one
+        around = np.unique(labels[(F[rows] == v).any(axis=1) & (labels >= 0)])
+        if len(around) > 1:
+            patches.append(rows[np.isin(labels, around)])
+    put_back = np.zeros(len(F), bool)
+    changed = True
+    while changed:  # a patch may resolve a point only once a neighbouring one is back
+        changed = False
+        for put in patches:
+            if put_back[put].all():
+                continue
+            corners = np.unique(F[put])
+            kept = ~gone | put_back
+            before = pinched(corners, kept)
+            kept[put] = True
+            after = pinched(corners, kept)
+            if len(after) < len(before) and np.isin(after, before).all():
+                put_back[put] = True
+                changed = True
+    back[near[put_back]] = True
+    return back
 
 
 HANGING_FACES = 3
