@@ -349,7 +349,9 @@ def _write(F: np.ndarray, pts: np.ndarray, out_path: str, points: int, merged_pa
     flag = np.zeros(len(pts), np.bool_)
     flag[F.reshape(-1)] = True
     used = np.flatnonzero(flag)
-    used = used[np.argsort(ids[used])]  # distinct ids: the rows of a duplicate id were merged, only one is used
+    # distinct ids (the rows of a duplicate id were merged, only one is used); loaded cell by
+    # cell, each in increasing id: the stable sort merges those runs (1.9 against 5.9 ms a tile)
+    used = used[np.argsort(ids[used], kind="stable")]
     rank = np.empty(len(pts), np.int64)
     rank[used] = np.arange(len(used))
     local = np.empty(FACE_BYTES * len(F), np.uint8)
