@@ -27,10 +27,11 @@ seconds of ``--repeats``:
 
 Open3D sees the points without their grid, so it runs once per scan, not per input. The
 figures (:class:`scanmesh.synthetic.ScanTruth`): coverage of the visible surface within
-1 cm, faces off the truth (centroid beyond 2% of its range from the scene), non-manifold
-edges and vertices, boundary edges, boundary edges along the azimuth seam, vertices no face uses. The
-first call of ours (numba compile or cache load) is made on a small scan first and
-reported apart. ``--quick``: coarser sensors (13k to 40k points), one repeat.
+1 cm, the share of the rest within half a line step of a silhouette, faces off the truth
+(centroid beyond 2% of its range from the scene), non-manifold edges and vertices,
+boundary edges, boundary edges along the azimuth seam, vertices no face uses. The first
+call of ours (numba compile or cache load) is made on a small scan first and reported
+apart. ``--quick``: coarser sensors (13k to 40k points), one repeat.
 """
 
 from __future__ import annotations
@@ -134,7 +135,8 @@ def _rows(scene, label, sensor, args, method, with_open3d) -> list[str]:
         ratio = "—" if poisson is None else f"{seconds / poisson:.2f}x"
         rows.append(
             f"| {scene.name} | {label} | {given} | {name} | {len(organized):,} | {s.faces:,} | {100 * s.coverage:.1f}% "
-            f"| {100 * s.off_truth:.2f}% | {s.nonmanifold_edges:,} / {s.nonmanifold_vertices:,} | {s.boundary_edges:,} | {s.seam_boundary_edges:,} "
+            f"| {100 * s.misses_at_silhouettes:.0f}% | {100 * s.off_truth:.2f}% | {s.nonmanifold_edges:,} / {s.nonmanifold_vertices:,} "
+            f"| {s.boundary_edges:,} | {s.seam_boundary_edges:,} "
             f"| {s.unreferenced:,} | {fmt_time(seconds)} | {ratio} |"
         )
         print(f"  {scene.name} {label} {given} {name}: {fmt_time(seconds)}, coverage {100 * s.coverage:.1f}%", file=sys.stderr, flush=True)
@@ -174,9 +176,9 @@ def main(argv=None):
           f"{versions('scipy', 'open3d')}; load average {load:.1f} at the start, {os.getloadavg()[0]:.1f} at the end\n")
     print(f"scanmesh `reconstruct(cloud, method=\"{method}\")`{stand_in}; noise {1000 * args.noise:g} mm, dropouts "
           f"{100 * args.dropout:g}%, max range {args.max_range:g} m; first calls of ours (both inputs, small scan): {first:.2f} s\n")
-    print("| scene | sensor | input | method | points | faces | coverage ≤ 1 cm | faces off truth | non-manifold edges / vertices "
+    print("| scene | sensor | input | method | points | faces | coverage ≤ 1 cm | misses at silhouettes | faces off truth | non-manifold edges / vertices "
           "| boundary edges | seam boundary edges | unreferenced | time (median) | time / Poisson |")
-    print("|---|---|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|")
+    print("|---|---|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|")
     print("\n".join(rows))
     return 0
 

@@ -98,7 +98,9 @@ def test_a_random_sampling_keeps_its_points_and_its_walls():
     # steps; measured 0.98% of the points carved off and 77.3% of the room covered within
     # 1 cm before the ring median, 0.02% and 87.7% after (200k points: 0.93% / 88.6%, then
     # 0.02% / 94.3%); 0.19% and 84.5% once the fans hanging by one point are dropped (2,564
-    # faces: the long-edge rule, made for scanners' lines, leaves this sampling ragged)
+    # faces: the long-edge rule, made for scanners' lines, leaves this sampling ragged);
+    # 0.04% and 90.4% once the faces it alone cut are put back where they join fans meeting
+    # at a point (4,144 faces; 250 then hang and are dropped)
     rng = np.random.default_rng(3)
     d = rng.normal(size=(60_000, 3))
     d /= np.linalg.norm(d, axis=1)[:, None]
@@ -113,7 +115,8 @@ def test_a_random_sampling_keeps_its_points_and_its_walls():
     truth = SENSOR + truth_dirs * np.minimum(_box_exit(SENSOR, truth_dirs, *ROOM), _box_entry(SENSOR, truth_dirs, *CRATE))[:, None]
     from scanmesh.synthetic.truth import coverage
 
-    assert coverage(mesh, truth, tolerance=0.01) > 0.83
+    assert coverage(mesh, truth, tolerance=0.01) > 0.88
+    assert mesh.metadata["rejoined"] > 0
 
 
 def test_noise_estimate_and_noisy_grazing_walls():

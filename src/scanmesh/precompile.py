@@ -29,6 +29,7 @@ READY = "ready"  # written into the inputs' folder once they are all there
 JOBS: dict[str, list[str]] = {
     "inputs": [],  # _prepare
     "surface_back": [],  # _surface_back: the repair and hole filling, called directly
+    "spherical_rejoin": [],  # _spherical_rejoin: the 360-degree path's faces put back, called directly
     "surface": [
         "reconstruct {d}/blob_000.ply {d}/blob_001.ply {d}/blob_002.ply --conf {d}/blob.conf -o {d}/out/merged.ply",
         "reconstruct {d}/points.xyz -o {d}/out/points.ply --smooth taubin:2",
@@ -92,7 +93,7 @@ JOBS: dict[str, list[str]] = {
 # surface_back 14.8, range 9.0, plane 11.9 (35.7).
 LANES: tuple[tuple[str, ...], ...] = (
     ("inputs", "surface", "align", "mesh", "formats"),
-    ("surface_back", "range", "plane", "survey"),
+    ("surface_back", "spherical_rejoin", "range", "plane", "survey"),
 )
 
 
@@ -180,6 +181,18 @@ def _surface_back(folder: Path) -> None:
     make_manifold(vertices, faces)
 
 
+def _spherical_rejoin(folder: Path) -> None:
+    """The 360-degree path's faces put back where carved fans meet at a point (the zenith
+    caps of real terrestrial scans; the synthetic room stops short of the zenith): six faces
+    about a point, two of them carved. Needs no inputs."""
+    import numpy as np
+
+    from .reconstruction.spherical import _rejoined
+
+    faces = np.array([(0, k, k % 6 + 1) for k in range(1, 7)], dtype=np.int64)
+    _rejoined(faces, np.isin(np.arange(6), [1, 4]), np.ones(6, bool), 7)
+
+
 def _call(main, argv: str) -> None:
     """``scanmesh VERB --quiet ARGS`` in this process, its report (``info``, ``compare``)
     discarded; a failure is a bug of this module."""
@@ -190,7 +203,7 @@ def _call(main, argv: str) -> None:
         raise RuntimeError(f"'scanmesh {argv}' exited {status}: {err.getvalue().strip()}")
 
 
-_FUNCTIONS = {"inputs": _prepare, "surface_back": _surface_back}
+_FUNCTIONS = {"inputs": _prepare, "surface_back": _surface_back, "spherical_rejoin": _spherical_rejoin}
 
 
 def _wait_for_inputs(folder: Path, timeout: float = 600.0) -> None:

@@ -346,7 +346,8 @@ def _rejoined(faces: np.ndarray, drop: np.ndarray, restorable: np.ndarray, n: in
     """``(m,) bool``: dropped faces put back where the kept ones meet at a point in several
     fans. The ``restorable`` dropped faces form patches (joined through edges); a patch at
     such a point, or all the patches around it together, is put back when that leaves
-    fewer of its corners in several fans and puts none there that was not.
+    fewer of its corners in several fans and puts none there that was not
+    (:func:`~.spherical_kernels.rejoin_patches`).
 
     Near the zenith of a terrestrial scan the scan lines are small circles about the pole,
     and the cap inside the last one is triangulated by chords that run along the lines at
@@ -354,49 +355,37 @@ def _rejoined(faces: np.ndarray, drop: np.ndarray, restorable: np.ndarray, n: in
     point (1-2 such points on the coarse synthetic rooms). The chords are no longer than a
     line step, and putting the cut ones back closes the cap."""
     from ..mesh_topology import face_components, vertex_fans
+    from . import spherical_kernels as kernels
 
     back = np.zeros(len(faces), bool)
     if not (drop & restorable).any():
         return back
-    # all the work is on the faces at a corner of a candidate, kept or not
+    # all the work is on the faces at a corner of a candidate, kept or not, renumbered
     mark = np.zeros(n, bool)
     mark[faces[drop & restorable]] = True
     near = np.flatnonzero(mark[faces].any(axis=1))
-    F, gone, can = faces[near], drop[near], drop[near] & restorable[near]
-
-    def pinched(corners: np.ndarray, kept: np.ndarray) -> np.ndarray:
-        ids, local = np.unique(F[kept], return_inverse=True)
-        at = np.searchsorted(ids, corners).clip(max=max(len(ids) - 1, 0))
-        fans = vertex_fans(local.reshape(-1, 3), len(ids))
-        return corners[(ids[at] == corners) & (fans[at] > 1)] if len(ids) else corners[:0]
-
-    bad = pinched(np.flatnonzero(mark), ~gone)
+    ids, local = np.unique(faces[near], return_inverse=True)
+    F = np.ascontiguousarray(local.reshape(-1, 3), dtype=np.int64)
+    kept = ~drop[near]
+    fans = vertex_fans(F[kept], len(ids))
+    bad = np.flatnonzero((fans > 1) & mark[ids])
     if len(bad) == 0:
         return back
-    rows = np.flatnonzero(can)
+    rows = np.flatnonzero(drop[near] & restorable[near])
     labels, _ = face_components(F[rows])
-    touch = np.isin(F[rows], bad).any(axis=1) & (labels >= 0)
-    patches = [rows[labels == k] for k in np.unique(labels[touch])]
-    for v in bad:  # and, per point, all the patches around it together: it may take more than one
-        around = np.unique(labels[(F[rows] == v).any(axis=1) & (labels >= 0)])
-        if len(around) > 1:
-            patches.append(rows[np.isin(labels, around)])
-    put_back = np.zeros(len(F), bool)
-    changed = True
-    while changed:  # a patch may resolve a point only once a neighbouring one is back
-        changed = False
-        for put in patches:
-            if put_back[put].all():
-                continue
-            corners = np.unique(F[put])
-            kept = ~gone | put_back
-            before = pinched(corners, kept)
-            kept[put] = True
-            after = pinched(corners, kept)
-            if len(after) < len(before) and np.isin(after, before).all():
-                put_back[put] = True
-                changed = True
-    back[near[put_back]] = True
+    # the patches at a point in several fans, then, per such point, all those around it together
+    corner, label = F[rows].reshape(-1), np.repeat(labels, 3)
+    at = np.isin(corner, bad) & (label >= 0)
+    pairs = np.unique(np.column_stack([corner[at], label[at]]), axis=0)
+    groups = [np.array([k]) for k in np.unique(pairs[:, 1])]
+    split = np.flatnonzero(np.diff(pairs[:, 0])) + 1
+    groups += [g for g in np.split(pairs[:, 1], split) if len(g) > 1]
+    order = np.argsort(labels, kind="stable")
+    first = np.searchsorted(labels[order], np.arange(labels.max() + 2))
+    members = [np.concatenate([order[first[k] : first[k + 1]] for k in g]) for g in groups]
+    ptr = np.concatenate([[0], np.cumsum([len(x) for x in members])]).astype(np.int64)
+    kernels.rejoin_patches(F, len(ids), kept, ptr, rows[np.concatenate(members)].astype(np.int64))
+    back[near[kept & drop[near]]] = True
     return back
 
 

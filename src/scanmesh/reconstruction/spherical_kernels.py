@@ -443,6 +443,46 @@ def split_faces(faces, split, xyz, out):
 
 
 @njit(cache=True)
+def _fans(faces, v, live, k, root, size):
+    """Group the faces ``live[:k]`` at point ``v`` into fans (joined through the edges at ``v``
+    that two of them share): ``root[i]`` the first face of face ``i``'s fan, ``size[r]`` the
+    faces of the fan whose first face is ``r``. Returns the number of fans."""
+    for i in range(k):
+        root[i] = i
+    for i in range(k):
+        fi = live[i]
+        for j in range(i + 1, k):
+            fj = live[j]
+            shared = False
+            for a in range(3):
+                x = faces[fi, a]
+                if x == v:
+                    continue
+                for b in range(3):
+                    shared = shared or faces[fj, b] == x
+            if shared:
+                ri, rj = i, j
+                while root[ri] != ri:
+                    ri = root[ri]
+                while root[rj] != rj:
+                    rj = root[rj]
+                if ri != rj:
+                    root[max(ri, rj)] = min(ri, rj)
+    count = 0
+    for i in range(k):
+        r = i
+        while root[r] != r:
+            r = root[r]
+        root[i] = r
+        size[i] = 0
+        if r == i:
+            count += 1
+    for i in range(k):
+        size[root[i]] += 1
+    return count
+
+
+@njit(cache=True)
 def hanging_fans(faces, n, largest_dropped, drop):
     """Marks in ``drop (m,)`` the faces of ``faces (m, 3)`` not yet marked that lie in a fan of
     at most ``largest_dropped`` faces at a point with another fan at least as large (of
@@ -461,46 +501,82 @@ def hanging_fans(faces, n, largest_dropped, drop):
             if not drop[around[e]]:
                 live[k] = around[e]
                 k += 1
-        if k < 2:
+        if k < 2 or _fans(faces, v, live, k, root, size) == 1:
             continue
-        for i in range(k):
-            root[i] = i
-        # faces i, j at v join when they share a corner other than v (an edge at v)
-        for i in range(k):
-            fi = live[i]
-            for j in range(i + 1, k):
-                fj = live[j]
-                shared = False
-                for a in range(3):
-                    x = faces[fi, a]
-                    if x == v:
-                        continue
-                    for b in range(3):
-                        shared = shared or faces[fj, b] == x
-                if shared:
-                    ri, rj = i, j
-                    while root[ri] != ri:
-                        ri = root[ri]
-                    while root[rj] != rj:
-                        rj = root[rj]
-                    if ri != rj:
-                        root[max(ri, rj)] = min(ri, rj)
-        for i in range(k):
-            r = i
-            while root[r] != r:
-                r = root[r]
-            root[i] = r
-            size[i] = 0
-        for i in range(k):
-            size[root[i]] += 1
         best = 0
         for i in range(k):
             if root[i] == i and size[i] > size[best]:
                 best = i
-        if size[best] == k:
-            continue
         for i in range(k):
             if root[i] != best and size[root[i]] <= largest_dropped:
                 drop[live[i]] = True
                 marked += 1
     return marked
+
+
+@njit(cache=True)
+def _several_fans(faces, v, start, around, kept, live, root, size):
+    """Whether the faces of ``kept`` at point ``v`` (CSR ``start, around``) form several fans."""
+    k = 0
+    for e in range(start[v], start[v + 1]):
+        if kept[around[e]]:
+            live[k] = around[e]
+            k += 1
+    return k > 1 and _fans(faces, v, live, k, root, size) > 1
+
+
+@njit(cache=True)
+def rejoin_patches(faces, n, kept, ptr, members):
+    """Put back patches of dropped faces: patch ``p`` is the faces ``members[ptr[p]:ptr[p+1]]``
+    of ``faces (m, 3)``; it is set in ``kept (m,) bool`` when that leaves fewer of its corners
+    whose kept faces form several fans and none that did not. Patches are tried in order,
+    again until none is set; returns how many faces were set."""
+    m = faces.shape[0]
+    start, around = vertex_faces(faces, n, np.zeros(m, np.bool_))
+    width = int(np.max(start[1:] - start[:-1])) if n else 0
+    live = np.empty(width, np.int64)
+    root = np.empty(width, np.int64)
+    size = np.empty(width, np.int64)
+    stamp = np.full(n, -1, np.int64)
+    corners = np.empty(3 * (int(np.max(ptr[1:] - ptr[:-1])) if len(ptr) > 1 else 0), np.int64)
+    was = np.empty(corners.shape[0], np.bool_)
+    fresh = np.empty(corners.shape[0] // 3, np.bool_)
+    total = 0
+    changed = True
+    while changed:
+        changed = False
+        for p in range(len(ptr) - 1):
+            lo, hi = ptr[p], ptr[p + 1]
+            c = 0
+            for e in range(lo, hi):
+                f = members[e]
+                fresh[e - lo] = not kept[f]
+                for a in range(3):
+                    v = faces[f, a]
+                    if stamp[v] != p:
+                        stamp[v] = p
+                        corners[c] = v
+                        c += 1
+            if not fresh[: hi - lo].any():
+                continue
+            before = 0
+            for i in range(c):
+                was[i] = _several_fans(faces, corners[i], start, around, kept, live, root, size)
+                before += was[i]
+            for e in range(lo, hi):
+                kept[members[e]] = True
+            after, new_pinch = 0, False
+            for i in range(c):
+                now = _several_fans(faces, corners[i], start, around, kept, live, root, size)
+                after += now
+                new_pinch = new_pinch or (now and not was[i])
+            if after < before and not new_pinch:
+                changed = True
+                for e in range(lo, hi):
+                    total += fresh[e - lo]
+            else:
+                for e in range(lo, hi):
+                    if fresh[e - lo]:
+                        kept[members[e]] = False
+        stamp[:] = -1  # a patch tried again in the next pass sees its corners afresh
+    return total

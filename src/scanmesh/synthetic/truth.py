@@ -9,6 +9,11 @@ them). Its :meth:`~ScanTruth.score` measures a mesh (:class:`SceneScore`):
 - ``coverage``: the share of the visible samples within ``tolerance`` (1 cm) of the mesh,
   by exact point-to-triangle distance. The samples are the sensor's rays, so the surface
   counts as the sensor sees it (by angle, not by area);
+- ``misses_at_silhouettes``: of the samples farther than that, the share within half the
+  scan's larger step (by angle about the sensor) of a silhouette — a sample of the sweep
+  next to one of another part, one more than 5% nearer or farther, or no return (the sky,
+  the range limit). There a surface runs on past its last scan line, where no face through
+  the scan's points reaches;
 - ``off_truth``: the share of faces whose centroid lies farther than ``off_fraction`` (2%)
   of its range (distance to the sensor) from the scene's surface;
 - ``seam_boundary_edges``: boundary edges running along the azimuth seam, both ends in
@@ -38,6 +43,7 @@ class SceneScore:
 
     faces: int
     coverage: float
+    misses_at_silhouettes: float
     off_truth: float
     off_truth_faces: int
     nonmanifold_edges: int
@@ -74,9 +80,12 @@ class ScanTruth:
 
         q = quality(mesh)
         off = off_truth_faces(mesh, self.scene, self.visible.viewpoint[:3, 3], off_fraction)
+        samples = self.visible.points
+        miss = missed(mesh, samples, tolerance)
         return SceneScore(
             faces=q.faces,
-            coverage=coverage(mesh, self.visible.points, tolerance),
+            coverage=float(1.0 - miss.mean()) if len(samples) else 0.0,
+            misses_at_silhouettes=self._at_silhouettes(samples[miss]),
             off_truth=float(off.mean()) if len(off) else 0.0,
             off_truth_faces=int(off.sum()),
             nonmanifold_edges=q.nonmanifold_edges,
@@ -87,13 +96,49 @@ class ScanTruth:
         )
 
 
-def coverage(mesh: Mesh, samples: np.ndarray, tolerance: float = 0.01) -> float:
-    """Share of ``samples (n, 3)`` within ``tolerance`` of ``mesh`` (0 for a mesh without faces)."""
+    @cached_property
+    def _silhouettes(self):
+        """A k-d tree of the unit directions (about the sensor) of the sweep's samples at a silhouette."""
+        from scipy.spatial import cKDTree
+
+        sweep = self.visible
+        grid, part = sweep.grid, np.asarray(sweep.attributes["part"])
+        r = np.linalg.norm(sweep.points - sweep.viewpoint[:3, 3], axis=1)
+        edge = np.zeros(len(r), bool)
+        for a, b in ((grid[:, :-1], grid[:, 1:]), (grid[:-1, :], grid[1:, :])):
+            both = (a >= 0) & (b >= 0)
+            i, j = a[both], b[both]
+            jump = (part[i] != part[j]) | (np.abs(r[i] - r[j]) > 0.05 * np.minimum(r[i], r[j]))
+            edge[i[jump]] = edge[j[jump]] = True
+            edge[a[(a >= 0) & (b < 0)]] = edge[b[(b >= 0) & (a < 0)]] = True
+        return cKDTree(self._directions(sweep.points[edge]))
+
+    def _directions(self, points: np.ndarray) -> np.ndarray:
+        local = points - self.visible.viewpoint[:3, 3]
+        return local / np.linalg.norm(local, axis=1, keepdims=True)
+
+    def _at_silhouettes(self, missed: np.ndarray) -> float:
+        """The share of the points ``missed`` within half the scan's larger step of a silhouette."""
+        if not len(missed) or not self._silhouettes.n:
+            return 0.0
+        steps = self.sensor.metadata()
+        half = 0.5 * math.radians(max(steps["az_step_deg"], steps["el_step_deg"]))
+        chord, _ = self._silhouettes.query(self._directions(missed), distance_upper_bound=2.0 * math.sin(0.5 * half))
+        return float(np.isfinite(chord).mean())
+
+
+def missed(mesh: Mesh, samples: np.ndarray, tolerance: float = 0.01) -> np.ndarray:
+    """``(n,) bool``: the ``samples (n, 3)`` farther than ``tolerance`` from ``mesh`` (all of them for a mesh without faces)."""
     from ..metrics import point_to_mesh_distance
 
     if not len(mesh.faces) or not len(samples):
-        return 0.0
-    return float(np.mean(point_to_mesh_distance(samples, mesh)[0] <= tolerance))
+        return np.ones(len(samples), bool)
+    return point_to_mesh_distance(samples, mesh)[0] > tolerance
+
+
+def coverage(mesh: Mesh, samples: np.ndarray, tolerance: float = 0.01) -> float:
+    """Share of ``samples (n, 3)`` within ``tolerance`` of ``mesh`` (0 for a mesh without faces)."""
+    return float(1.0 - missed(mesh, samples, tolerance).mean()) if len(samples) else 0.0
 
 
 def off_truth_faces(mesh: Mesh, scene: Scene, sensor: np.ndarray, fraction: float = 0.02) -> np.ndarray:
