@@ -98,9 +98,9 @@ def test_a_random_sampling_keeps_its_points_and_its_walls():
     # steps; measured 0.98% of the points carved off and 77.3% of the room covered within
     # 1 cm before the ring median, 0.02% and 87.7% after (200k points: 0.93% / 88.6%, then
     # 0.02% / 94.3%); 0.19% and 84.5% once the fans hanging by one point are dropped (2,564
-    # faces: the long-edge rule, made for scanners' lines, leaves this sampling ragged);
-    # 0.04% and 90.4% once the faces it alone cut are put back where they join fans meeting
-    # at a point (4,144 faces; 250 then hang and are dropped)
+    # faces: the long-edge rule, made for scanners' lines, leaves this sampling ragged); 85.0%
+    # with the faces it alone cut, no longer than a line step, put back where they join fans
+    # meeting at a point (62 faces; 90.4% at 2.5 line steps, which the tunnel does not allow)
     rng = np.random.default_rng(3)
     d = rng.normal(size=(60_000, 3))
     d /= np.linalg.norm(d, axis=1)[:, None]
@@ -115,8 +115,7 @@ def test_a_random_sampling_keeps_its_points_and_its_walls():
     truth = SENSOR + truth_dirs * np.minimum(_box_exit(SENSOR, truth_dirs, *ROOM), _box_entry(SENSOR, truth_dirs, *CRATE))[:, None]
     from scanmesh.synthetic.truth import coverage
 
-    assert coverage(mesh, truth, tolerance=0.01) > 0.88
-    assert mesh.metadata["rejoined"] > 0
+    assert coverage(mesh, truth, tolerance=0.01) > 0.83
 
 
 def test_noise_estimate_and_noisy_grazing_walls():
@@ -246,8 +245,9 @@ def test_no_plane_is_cut_by_the_range_step_rule_at_any_angle(seed):
 
 def test_grid_dropouts_are_bridged():
     """1% of the returns missing at random: the grid's own faces leave a diamond open around
-    each; bridged, the grid path's boundary is about the unorganized path's (3,217 boundary
-    edges against 921 before, 1,234 after; coverage 98.2% -> 99.0%)."""
+    each; bridged, the grid path's boundary is about the unorganized path's (when bridging
+    came in: 3,217 boundary edges against 921 before, 1,234 after; coverage 98.2% -> 99.0%.
+    Now 608 of which 189 around the zenith, against 375)."""
     from scanmesh.synthetic import SphericalScanner, room, scan_scene
 
     options = dict(noise=0.005, dropout=0.01, max_range=30.0, seed=0)
@@ -333,16 +333,37 @@ def test_the_cap_at_the_zenith_is_closed_without_a_pinch(sensor):
     """Coarse unorganized scans: the last scan line about the zenith is a small circle whose
     cap the long-edge rule used to cut in part, leaving fans joined at a point (2 points at
     2 x 2 and 4 x 1 degrees, 1 for the line scanner)."""
+    from scanmesh.reconstruction.spherical import reconstruct_spherical
     from scanmesh.synthetic import LineScanner, SphericalScanner, room, scan_scene
 
     scanner = SphericalScanner(4.0, 1.0) if sensor == "tls" else LineScanner(4.5, 0.3)
     cloud = scan_scene(room(), scanner, noise=0.005, dropout=0.01, max_range=30.0, seed=0, organized=False)
-    mesh = scanmesh.reconstruct(cloud, method="spherical", quiet=True)
+    mesh = reconstruct_spherical(cloud, creases=False)
     q = scanmesh.quality(mesh)
     assert q.nonmanifold_edges == q.nonmanifold_vertices == 0
-    assert mesh.metadata["rejoined"] > 0
-    up = mesh.vertices[mesh.faces].mean(axis=1) - cloud.viewpoint[:3, 3]
-    assert np.any(np.degrees(np.arctan2(up[:, 2], np.hypot(up[:, 0], up[:, 1]))) > 89.0)  # a face over the cap
+    meta = mesh.metadata
+    assert meta["rejoined"] > 0
+    assert meta["faces_before"] - sum(meta["carved"].values()) == meta["faces_after"]  # faces put back not counted as carved
+    if sensor == "tls":  # the terrestrial scan's last line stops 0.5 degrees short of the zenith: a face now spans it
+        tri = mesh.vertices[mesh.faces] - cloud.viewpoint[:3, 3]
+        x, y = tri[..., 0], tri[..., 1]
+        turns = [x[:, k] * y[:, (k + 1) % 3] - y[:, k] * x[:, (k + 1) % 3] for k in range(3)]
+        over = (tri[..., 2] > 0).all(axis=1) & (np.sign(turns[0]) == np.sign(turns[1])) & (np.sign(turns[1]) == np.sign(turns[2]))
+        assert np.count_nonzero(over) == 1
+
+
+def test_only_faces_cut_for_their_length_alone_and_short_may_be_put_back():
+    """Faces 0-2 are cut by the long-edge rule, face 1 by the depth rule too, face 2 has an
+    edge of two line steps: only face 0 may come back."""
+    from scanmesh.reconstruction.spherical import _restorable
+
+    step = np.radians(1.0)
+    angles = np.array([0.0, 0.8, 2.0]) * step
+    d = np.column_stack([np.cos(angles), np.sin(angles), np.zeros(3)])
+    d = np.vstack([d, [np.cos(0.5 * step), 0.0, np.sin(0.5 * step)]])
+    faces = np.array([[0, 1, 3], [0, 1, 3], [0, 2, 3]])
+    reasons = {"long_edge": np.array([True, True, True]), "depth_jump": np.array([False, True, False]), "range_step": np.zeros(3, bool)}
+    assert _restorable(reasons, d, faces, np.full(4, step)).tolist() == [True, False, False]
 
 
 def test_points_on_one_ray_keep_the_first_surface():

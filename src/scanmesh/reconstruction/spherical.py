@@ -54,7 +54,7 @@ the sphere of directions about the sensor:
   - ``back_facing`` (grid connectivity only) — a grid face clockwise seen from the
     sensor: folded over by a depth jump.
   - put back (``metadata["rejoined"]``) — faces cut by the long-edge rule alone, each
-    edge within ``max_edge_factor`` line steps of both its ends, where that joins fans that
+    edge within :data:`REJOIN_LINE_STEPS` line steps of both its ends, where that joins fans that
     the cuts left meeting at one point (:func:`_rejoined`): the cap inside a terrestrial
     scan's last line about the zenith, a small circle whose chords run along it at one end.
   - ``hanging`` — after the rules above, a fan of at most :data:`HANGING_FACES` faces that
@@ -171,7 +171,9 @@ def reconstruct_spherical(
     ``faces_after`` (after the crease splits, which add faces), ``carved`` (faces per
     reason, each counted once in the order
     back_facing, long_edge, depth_jump, range_step, then ``hanging``: fans of at most
-    :data:`HANGING_FACES` faces left joined to the rest at one point), ``range_noise`` (the
+    :data:`HANGING_FACES` faces left joined to the rest at one point; ``long_edge`` leaves out
+    the faces put back, so ``faces_before`` less their sum are the faces kept before the
+    crease splits), ``range_noise`` (the
     estimate, in the points' units), ``hidden`` (points represented by another on their ray),
     ``at_sensor``, ``unreferenced_vertices``, ``median_steps`` (the median short and long
     sampling steps, radians), ``wrapped`` (grid columns joined across the
@@ -219,12 +221,8 @@ def reconstruct_spherical(
     for name, mask in reasons.items():
         carved[name] = int(np.count_nonzero(mask & ~drop))
         drop |= mask
-    length_only = reasons["long_edge"].copy()
-    for name, mask in reasons.items():
-        if name != "long_edge":
-            length_only &= ~mask
-    length_only[length_only] = _within_line_steps(directions, faces[length_only], long_, max_edge_factor)
-    rejoined = _rejoined(faces, drop, length_only, n)
+    rejoined = _rejoined(faces, drop, _restorable(reasons, directions, faces, long_), n)
+    carved["long_edge"] -= int(np.count_nonzero(rejoined))
     drop &= ~rejoined
     hanging = _hanging_faces(faces[~drop], n)
     carved["hanging"] = int(np.count_nonzero(hanging))
@@ -328,17 +326,28 @@ def _with_corners(cloud: PointCloud, ends: np.ndarray, corners: np.ndarray):
             {name: extended(values) for name, values in cloud.attributes.items()})
 
 
-def _within_line_steps(directions: np.ndarray, faces: np.ndarray, long_: np.ndarray, edge_factor: float) -> np.ndarray:
-    """``(m,) bool``: the faces whose every edge, on the sphere, is at most ``edge_factor``
-    line steps (``long_``, radians) of both its ends: the length a face between two scan
-    lines may have, whichever way it runs."""
+REJOIN_LINE_STEPS = 1.0
+"""A face cut by the long-edge rule alone may be put back (:func:`_rejoined`) when every edge
+of it is at most this many line steps of both its ends. Measured over eight coarse scans
+(room, tunnel; 2 x 2, 4 x 1 degrees and line scans): the faces of zenith caps have their
+longest edge at 0.01-1.00 line steps; at 2.5 (``max_edge_factor``) faces over the far end
+of the tunnel, where returns beyond the range limit are missing, came back too, 1.45 m
+off the surface."""
+
+
+def _restorable(reasons: dict, directions: np.ndarray, faces: np.ndarray, long_: np.ndarray) -> np.ndarray:
+    """``(m,) bool``: the faces cut by the long-edge rule and by no other of ``reasons`` (the
+    carving masks), whose every edge, on the sphere, is at most :data:`REJOIN_LINE_STEPS`
+    line steps (``long_``, radians) of both its ends."""
+    ok = reasons["long_edge"].copy()
+    for name, mask in reasons.items():
+        if name != "long_edge":
+            ok &= ~mask
     d = np.nan_to_num(directions)
-    ok = np.ones(len(faces), bool)
     for k in range(3):
-        a, b = faces[:, k], faces[:, (k + 1) % 3]
+        a, b = faces[ok, k], faces[ok, (k + 1) % 3]
         angle = np.arctan2(np.linalg.norm(np.cross(d[a], d[b]), axis=1), np.einsum("ij,ij->i", d[a], d[b]))
-        with np.errstate(invalid="ignore"):
-            ok &= angle <= edge_factor * np.fmin(long_[a], long_[b])
+        ok[ok] = angle <= REJOIN_LINE_STEPS * np.minimum(long_[a], long_[b])  # NaN (a point in no face): False
     return ok
 
 
