@@ -60,8 +60,9 @@ def open_client(client=None, *, scheduler: str | None = None, workers: int | Non
     with cluster, dd.Client(cluster) as made:
         yield made
         # The workers end with the cluster: spare each interpreter's last collection over
-        # every object numba, scipy and Dask made (closing 0.75 -> 0.12 s on two workers).
-        made.run(gc.freeze)
+        # every object numba, scipy and Dask made (closing 0.75 -> 0.12 s on two workers);
+        # a worker that cannot be reached just ends as it would have.
+        made.run(gc.freeze, on_error="ignore")
 
 
 def peak_rss() -> int:
