@@ -389,6 +389,8 @@ def _rejoined(faces: np.ndarray, drop: np.ndarray, restorable: np.ndarray, n: in
     groups = [np.array([k]) for k in np.unique(pairs[:, 1])]
     split = np.flatnonzero(np.diff(pairs[:, 0])) + 1
     groups += [g for g in np.split(pairs[:, 1], split) if len(g) > 1]
+    if not groups:  # every point in several fans has a candidate at it; degenerate ones aside
+        return back
     order = np.argsort(labels, kind="stable")
     first = np.searchsorted(labels[order], np.arange(labels.max() + 2))
     members = [np.concatenate([order[first[k] : first[k + 1]] for k in g]) for g in groups]
