@@ -261,6 +261,31 @@ def test_a_missing_wall_loses_its_share(room_truth):
     assert 1 - s.coverage == pytest.approx(share, abs=0.01)
 
 
+def test_misses_along_a_silhouette_are_told_from_a_hole_in_a_wall(room_truth):
+    """The wall x- of the perfect mesh loses either its faces within 1.4 degrees of another
+    part (half the 3-degree step: its rim) or those within 6 degrees of its middle and 4
+    degrees from any other part (a hole): the rim's misses all lie at a silhouette, the
+    hole's only the perfect mesh's own few (lone samples at part boundaries)."""
+    from scipy.spatial import cKDTree
+
+    visible = room_truth.visible
+    mesh = _perfect_mesh(visible)
+    on = visible.attributes["part"] == room_truth.scene.part_names.index("room x-")
+    u = visible.points - visible.viewpoint[:3, 3]
+    u /= np.linalg.norm(u, axis=1)[:, None]
+    apart = np.degrees(2 * np.arcsin(cKDTree(u[~on]).query(u)[0] / 2))  # to the nearest sample elsewhere
+    f = mesh.faces
+    middle = u[on].mean(axis=0)
+    centre = u[f].mean(axis=1)
+    centre /= np.linalg.norm(centre, axis=1)[:, None]
+    rim = on[f].all(axis=1) & (apart[f] < 1.4).any(axis=1)
+    hole = on[f].all(axis=1) & (np.degrees(np.arccos(np.clip(centre @ (middle / np.linalg.norm(middle)), -1, 1))) < 6) & (apart[f] > 4).all(axis=1)
+    assert rim.sum() > 300 and hole.sum() > 200
+    at_rim, at_hole = (room_truth.score(Mesh(mesh.vertices, f[~drop])) for drop in (rim, hole))
+    assert at_rim.coverage < 0.997 and at_hole.coverage < 0.999
+    assert at_rim.misses_at_silhouettes > 0.95 and at_hole.misses_at_silhouettes < 0.4
+
+
 def test_faces_off_the_truth(room_truth):
     mesh = _perfect_mesh(room_truth.visible)
     o = room_truth.visible.viewpoint[:3, 3]

@@ -221,7 +221,7 @@ def reconstruct_spherical(
     for name, mask in reasons.items():
         carved[name] = int(np.count_nonzero(mask & ~drop))
         drop |= mask
-    rejoined = _rejoined(faces, drop, _restorable(reasons, directions, faces, long_), n)
+    rejoined = _rejoined(faces, drop, _restorable(reasons, sides[0], faces, long_), n)
     carved["long_edge"] -= int(np.count_nonzero(rejoined))
     drop &= ~rejoined
     hanging = _hanging_faces(faces[~drop], n)
@@ -335,15 +335,14 @@ of the tunnel, where returns beyond the range limit are missing, came back too, 
 off the surface."""
 
 
-def _restorable(reasons: dict, directions: np.ndarray, faces: np.ndarray, long_: np.ndarray) -> np.ndarray:
+def _restorable(reasons: dict, d: np.ndarray, faces: np.ndarray, long_: np.ndarray) -> np.ndarray:
     """``(m,) bool``: the faces cut by the long-edge rule and by no other of ``reasons`` (the
-    carving masks), whose every edge, on the sphere, is at most :data:`REJOIN_LINE_STEPS`
-    line steps (``long_``, radians) of both its ends."""
+    carving masks), whose every edge, on the sphere of unit directions ``d (n, 3)``, is at
+    most :data:`REJOIN_LINE_STEPS` line steps (``long_``, radians) of both its ends."""
     ok = reasons["long_edge"].copy()
     for name, mask in reasons.items():
         if name != "long_edge":
             ok &= ~mask
-    d = np.nan_to_num(directions)
     for k in range(3):
         a, b = faces[ok, k], faces[ok, (k + 1) % 3]
         angle = np.arctan2(np.linalg.norm(np.cross(d[a], d[b]), axis=1), np.einsum("ij,ij->i", d[a], d[b]))
